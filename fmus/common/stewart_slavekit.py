@@ -1,0 +1,366 @@
+"""A thin base for pythonfmu slaves: array-backed variables, units, honest ModelStructure.
+
+pythonfmu 0.7.0 falls short of a clean model description (no ``unit``/``min``/
+``max`` on ``Real``, no ``InitialUnknowns``, no output ``dependencies``) and calls one
+Python getter per value on every ``fmi2GetReal``. :class:`ArraySlave` keeps every
+Real variable in one float64 array indexed by value reference, so ``get_real`` and
+``set_real`` are single numpy operations, and writes the complete model description
+itself by extending :meth:`to_xml` (which the pythonfmu builder calls).
+
+This module is bundled, byte-identical, into every FMU of the project (pythonfmu
+puts each FMU's resources first on ``sys.path`` and Python caches modules by name
+for the whole process, so shared module names must hold identical files).
+"""
+from __future__ import annotations
+
+import math
+from typing import Dict, Iterable, List, Optional, Sequence
+
+import numpy as np
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.variables import Boolean, Integer, Real, String
+from xml.etree.ElementTree import Element, SubElement
+
+__all__ = ["ArraySlave", "UNIT_DEFINITIONS"]
+
+# FMI 2.0 BaseUnit exponents: kg, m, s, A, K, mol, cd, rad
+UNIT_DEFINITIONS: Dict[str, Dict[str, int]] = {
+    "1": {},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "1/kg": {"kg": -1},
+    "1/(kg.m)": {"kg": -1, "m": -1},
+    "1/(kg.m2)": {"kg": -1, "m": -2},
+    "Hz": {"s": -1},
+}
+
+_CAUSALITY = {
+    "parameter": Fmi2Causality.parameter,
+    "input": Fmi2Causality.input,
+    "output": Fmi2Causality.output,
+    "local": Fmi2Causality.local,
+    "calculatedParameter": Fmi2Causality.calculatedParameter,
+}
+_VARIABILITY = {
+    "fixed": Fmi2Variability.fixed,
+    "tunable": Fmi2Variability.tunable,
+    "continuous": Fmi2Variability.continuous,
+    "discrete": Fmi2Variability.discrete,
+    "constant": Fmi2Variability.constant,
+}
+
+
+class ArraySlave(Fmi2Slave):
+    """pythonfmu slave whose Real variables live in one float64 array, ``self.values``.
+
+    Each Real variable has a position in ``self.values``; declarations return
+    positions (slices for vectors), which the subclass uses to read inputs and write
+    outputs with numpy views. :meth:`reserve` adds positions that are not FMI
+    variables (internal state), so that a subclass can lay out inputs, state and
+    outputs to be operated on in place; everything in ``self.values`` is saved and
+    restored with the FMU state.
+
+    Subclasses declare variables with :meth:`real`, :meth:`real_vector`,
+    :meth:`integer`, :meth:`boolean` and :meth:`string`, call :meth:`finalize` at the
+    end of ``__init__``, and implement :meth:`initialize` (leave initialization mode),
+    :meth:`step` (one communication step; return ``None`` on success or an error
+    message) and, if their outputs depend on inputs in initialization mode,
+    :meth:`update_initial_outputs`.
+    """
+
+    #: fixed communication step the FMU is made for; written to DefaultExperiment
+    default_step_size: Optional[float] = None
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._init_values: List[float] = []
+        self.values = np.zeros(0)
+        self._pos: List[int] = []  # value reference -> position in self.values (-1: not Real)
+        self._pos_name: Dict[int, str] = {}
+        self._is_real: List[bool] = []
+        self._tunable: List[bool] = []
+        self._meta: Dict[int, dict] = {}
+        self._other: Dict[str, object] = {}
+        self._names: Dict[str, int] = {}
+        #: output name -> names it depends on in step mode (default: nothing)
+        self.output_dependencies: Dict[str, List[str]] = {}
+        #: output name -> names it depends on in initialization mode
+        self.initial_dependencies: Dict[str, List[str]] = {}
+        self.in_initialization = False
+        self.initialized = False
+        self.tuned = False
+
+    # ------------------------------------------------------------------ declaration
+    def _add(self, var, pos: int, meta: dict, tunable: bool) -> int:
+        self.register_variable(var, nested=False)
+        vr = var.value_reference
+        self._names[var.name] = vr
+        self._pos.append(pos)
+        self._is_real.append(pos >= 0)
+        self._tunable.append(tunable)
+        self._meta[vr] = meta
+        if pos >= 0:
+            self._pos_name[pos] = var.name
+        return vr
+
+    def reserve(self, n: int, start: float = 0.0) -> slice:
+        """Reserve ``n`` positions in ``self.values`` that are not FMI variables."""
+        p = len(self._init_values)
+        self._init_values.extend([float(start)] * n)
+        return slice(p, p + n)
+
+    def real(
+        self,
+        name: str,
+        causality: str,
+        start: float = 0.0,
+        unit: str = "1",
+        description: str = "",
+        variability: Optional[str] = None,
+        min: Optional[float] = None,
+        max: Optional[float] = None,
+    ) -> int:
+        """Declare a Real variable; returns its position in ``self.values``."""
+        if unit not in UNIT_DEFINITIONS:
+            raise KeyError(f"unit {unit!r} of {name} is not in UNIT_DEFINITIONS")
+        if variability is None:
+            variability = "fixed" if causality == "parameter" else "continuous"
+        pos = len(self._init_values)
+        self._init_values.append(float(start))
+        var = Real(
+            name,
+            causality=_CAUSALITY[causality],
+            variability=_VARIABILITY[variability],
+            description=f"{description} [{unit}]" if unit != "1" else description,
+            getter=lambda pos=pos: float(self.values[pos]),
+            setter=(lambda v, pos=pos: self.values.__setitem__(pos, v)) if causality in ("parameter", "input") else None,
+        )
+        self._add(var, pos, {"unit": unit, "min": min, "max": max}, variability == "tunable")
+        return pos
+
+    def real_vector(
+        self,
+        name: str,
+        n: int,
+        causality: str,
+        start: Sequence[float] | float = 0.0,
+        unit: Sequence[str] | str = "1",
+        description: str = "",
+        **kw,
+    ) -> slice:
+        """Declare ``name[1]..name[n]`` at consecutive positions; returns their slice."""
+        starts = np.broadcast_to(np.asarray(start, dtype=float), (n,))
+        units = [unit] * n if isinstance(unit, str) else list(unit)
+        vrs = [
+            self.real(f"{name}[{i + 1}]", causality, float(starts[i]), units[i], f"{description}, element {i + 1}", **kw)
+            for i in range(n)
+        ]
+        return slice(vrs[0], vrs[-1] + 1)
+
+    def real_matrix(self, name: str, rows: int, cols: int, causality: str, start, unit: str, description: str, **kw) -> slice:
+        """Declare ``name[i,j]`` (row-major, consecutive positions); returns their slice."""
+        a = np.broadcast_to(np.asarray(start, dtype=float), (rows, cols))
+        vrs = [
+            self.real(f"{name}[{i + 1},{j + 1}]", causality, float(a[i, j]), unit, f"{description}, row {i + 1} column {j + 1}", **kw)
+            for i in range(rows)
+            for j in range(cols)
+        ]
+        return slice(vrs[0], vrs[-1] + 1)
+
+    def _non_real(self, cls, name, causality, start, description, variability):
+        self._other[name] = start
+        var = cls(
+            name,
+            causality=_CAUSALITY[causality],
+            variability=_VARIABILITY[variability],
+            description=description,
+            getter=lambda: self._other[name],
+            setter=(lambda v: self._other.__setitem__(name, v)) if causality in ("parameter", "input") else None,
+        )
+        return self._add(var, -1, {}, variability == "tunable")
+
+    def integer(self, name, start: int, description: str, causality="parameter", variability="fixed") -> int:
+        return self._non_real(Integer, name, causality, int(start), description, variability)
+
+    def boolean(self, name, start: bool, description: str, causality="parameter", variability="fixed") -> int:
+        return self._non_real(Boolean, name, causality, bool(start), description, variability)
+
+    def string(self, name, start: str, description: str, causality="parameter", variability="fixed") -> int:
+        return self._non_real(String, name, causality, str(start), description, variability)
+
+    def finalize(self):
+        """Freeze the declarations; call at the end of the subclass ``__init__``."""
+        self.values = np.array(self._init_values, dtype=float)
+        self._is_real_arr = np.array(self._is_real, dtype=bool)
+        self._tunable_arr = np.array(self._tunable, dtype=bool)
+        self._pos_arr = np.array(self._pos, dtype=np.intp)
+        self._index_cache = {}
+
+    def vr(self, name: str) -> int:
+        """Value reference of a variable."""
+        return self._names[name]
+
+    def pos(self, name: str) -> int:
+        """Position of a Real variable in ``self.values``."""
+        return self._pos[self._names[name]]
+
+    def other(self, name: str):
+        """Current value of an Integer, Boolean or String variable."""
+        return self._other[name]
+
+    # ------------------------------------------------------------------ FMI calls
+    def _index(self, vrs):
+        """Cached numpy index (a slice when contiguous) for a list of value references."""
+        key = tuple(vrs)
+        hit = self._index_cache.get(key)
+        if hit is not None:
+            return hit
+        if not key:
+            hit = (slice(0, 0), False)
+        else:
+            bad = [v for v in key if not (0 <= v < len(self._is_real) and self._is_real[v])]
+            if bad:
+                raise TypeError(f"value references {bad} are not Real variables of {type(self).__name__}")
+            arr = np.array(key, dtype=np.intp)
+            p = self._pos_arr[arr]
+            if len(key) == 1 or np.all(np.diff(p) == 1):
+                idx = slice(int(p[0]), int(p[-1]) + 1)
+            else:
+                idx = p
+            hit = (idx, bool(self._tunable_arr[arr].any()))
+        if len(self._index_cache) < 256:
+            self._index_cache[key] = hit
+        return hit
+
+    def get_real(self, vrs):
+        idx, _ = self._index(vrs)
+        if self.in_initialization:
+            self.update_initial_outputs()
+        return self.values[idx].tolist()
+
+    def set_real(self, vrs, values):
+        idx, tunable = self._index(vrs)
+        self.values[idx] = values
+        if tunable and self.initialized:
+            self.tuned = True
+
+    def enter_initialization_mode(self):
+        self.in_initialization = True
+
+    def exit_initialization_mode(self):
+        self.in_initialization = False
+        self.initialize()
+        self.initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        err = self.step(current_time, step_size)
+        if err is None:
+            return True
+        self.log(err, status=Fmi2Status.error, category="logStatusError")
+        return False
+
+    # ------------------------------------------------------------------ hooks
+    def initialize(self):
+        """Leave initialization mode: validate parameters, build the model."""
+
+    def update_initial_outputs(self):
+        """Recompute outputs from parameters and inputs while in initialization mode."""
+
+    def step(self, t: float, h: float) -> Optional[str]:
+        raise NotImplementedError
+
+    def internal_state(self) -> dict:
+        """Internal (non-variable) state as JSON-able values, for FMU state save/restore."""
+        return {}
+
+    def restore_internal_state(self, state: dict):
+        pass
+
+    # ------------------------------------------------------------------ helpers
+    def first_nonfinite(self, s: slice) -> Optional[str]:
+        """Name of the first non-finite Real in the position slice ``s``, or None."""
+        block = self.values[s]
+        if np.isfinite(block).all():
+            return None
+        i = int(np.flatnonzero(~np.isfinite(block))[0])
+        return self._pos_name.get(s.start + i, f"internal[{s.start + i}]")
+
+    def names_in(self, s: slice) -> List[str]:
+        """Names of the variables at the positions of slice ``s``."""
+        return [self._pos_name[p] for p in range(s.start, s.stop) if p in self._pos_name]
+
+    # ------------------------------------------------------------------ FMU state
+    def _get_fmu_state(self):
+        return {
+            "values": self.values.tolist(),
+            "other": dict(self._other),
+            "flags": [self.in_initialization, self.initialized, self.tuned],
+            "internal": self.internal_state(),
+        }
+
+    def _set_fmu_state(self, state):
+        self.values[:] = state["values"]
+        self._other.update(state["other"])
+        self.in_initialization, self.initialized, self.tuned = state["flags"]
+        self.restore_internal_state(state["internal"])
+
+    # ------------------------------------------------------------------ model description
+    def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:
+        root = super().to_xml(model_options)
+        children = list(root)
+        # UnitDefinitions go right after CoSimulation (FMI 2.0 XSD sequence)
+        used = sorted({m["unit"] for m in self._meta.values() if m.get("unit")})
+        units = Element("UnitDefinitions")
+        for u in used:
+            ue = SubElement(units, "Unit", {"name": u})
+            exps = UNIT_DEFINITIONS[u]
+            SubElement(ue, "BaseUnit", {k: str(v) for k, v in exps.items()})
+        cs_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
+        root.insert(cs_index + 1, units)
+        if self.default_step_size is not None:
+            de = root.find("DefaultExperiment")
+            if de is None:
+                de = Element("DefaultExperiment")
+                mv = list(root).index(root.find("ModelVariables"))
+                root.insert(mv, de)
+            de.set("stepSize", repr(float(self.default_step_size)))
+        # units, min, max on the Real elements
+        for sv in root.find("ModelVariables"):
+            vr = int(sv.get("valueReference"))  # pythonfmu: vr = declaration index
+            meta = self._meta.get(vr, {})
+            real = sv.find("Real")
+            if real is None:
+                continue
+            if meta.get("unit") and meta["unit"] != "1":
+                real.set("unit", meta["unit"])
+            for key in ("min", "max"):
+                if meta.get(key) is not None:
+                    real.set(key, repr(float(meta[key])))
+        # honest ModelStructure
+        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
+        outputs = [v.name for v in self.vars.values() if v.causality == Fmi2Causality.output]
+        ms = root.find("ModelStructure")
+        for child in list(ms):
+            ms.remove(child)
+        if outputs:
+            out_el = SubElement(ms, "Outputs")
+            for name in outputs:
+                deps = sorted(index[d] for d in self.output_dependencies.get(name, []))
+                SubElement(out_el, "Unknown", {"index": str(index[name]), "dependencies": " ".join(map(str, deps))})
+            init_el = SubElement(ms, "InitialUnknowns")
+            for name in outputs:
+                deps = sorted(index[d] for d in self.initial_dependencies.get(name, []))
+                SubElement(init_el, "Unknown", {"index": str(index[name]), "dependencies": " ".join(map(str, deps))})
+        return root

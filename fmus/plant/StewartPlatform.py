@@ -1,0 +1,247 @@
+"""pythonfmu slave of the Stewart isolation platform (FMI 2.0 co-simulation).
+
+A thin adapter: it declares the variables of ``fmus/INTERFACE.md`` and calls the
+physics in :mod:`stewart_model`. Two solver modes (``solver.mode``):
+
+* ``linear`` (default): the exact discretisation of the plant linearised about its
+  static equilibrium, one matrix-vector product per step.
+* ``nonlinear``: the full nonlinear dynamics, ``solver.substeps`` RK4 steps per
+  communication step.
+
+Both hold forces and wrench constant over a step and integrate the base motion as
+the Taylor polynomial of its pose, velocity and acceleration (INTERFACE.md, "Time
+and holds"). See ``fmus/plant/README.md``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from stewart_slavekit import ArraySlave
+from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
+from stewart_model.calibrated import load_calibrated
+from stewart_model.integrate import rk4_step
+from stewart_model.linearize import DiscreteLinearPlant, equilibrium, linearize
+from stewart_model.rotations import omega_matrix
+
+POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
+VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
+ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
+WRENCH_UNITS = ["N", "N", "N", "N.m", "N.m", "N.m"]
+MODES = ("linear", "nonlinear")
+
+
+class StewartPlatform(ArraySlave):
+    author = "stewart-cosim"
+    description = "Hybrid six-axis Stewart isolation platform: payload on six VCM legs (spring, damper, two-body legs)"
+    version = "0.1.0"
+    default_step_size = 5e-4
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        d = load_calibrated().to_dict()
+        # Layout of self.values for the linear mode's in-place step
+        #   [x (12) | inputs (30) | 1 | x_next (12) | outputs (30) | parameters]
+        # so that [x_next; y] = W @ [x; u; 1] is one np.dot between two views.
+        self.x_slice = self.reserve(12)
+        # --- inputs (order = stewart_model.linearize input vector)
+        first = None
+        first = self.real_vector("leg.force", 6, "input", 0.0, "N", "Actuator force along the leg, positive extends")
+        self.real_vector("payload.wrench", 6, "input", 0.0, WRENCH_UNITS,
+                         "External force at the payload centre of mass (1-3) and torque about it (4-6), in O")
+        self.real_vector("base.pose", 6, "input", 0.0, POSE_UNITS, "Base displacement from home: position in O, Cardan angles")
+        self.real_vector("base.velocity", 6, "input", 0.0, VEL_UNITS, "Time derivative of base.pose")
+        last = self.real_vector("base.acceleration", 6, "input", 0.0, ACC_UNITS, "Second time derivative of base.pose")
+        self.u_slice = slice(first.start, last.stop)
+        self.one_slice = self.reserve(1, 1.0)
+        self.xn_slice = self.reserve(12)
+        # --- outputs (order = stewart_model dynamics output vector)
+        first = self.real_vector("payload.pose", 6, "output", 0.0, POSE_UNITS, "Payload displacement from home: position in O, Cardan angles")
+        self.real_vector("payload.velocity", 6, "output", 0.0, VEL_UNITS, "Time derivative of payload.pose")
+        self.real_vector("payload.acceleration", 6, "output", 0.0, ACC_UNITS, "Second time derivative of payload.pose")
+        self.real_vector("leg.length", 6, "output", d["leg"]["free_length"], "m", "Leg length, joint to joint")
+        last = self.real_vector("leg.velocity", 6, "output", 0.0, "m/s", "Rate of change of the leg length")
+        self.y_slice = slice(first.start, last.stop)
+        # --- parameters
+        g = d["geometry"]
+        start = len(self._init_values)
+        self.s_base = self.real_matrix("geometry.base_joint", 6, 3, "parameter", g["base_joint"], "m", "Base joint centre in frame B")
+        self.s_payload = self.real_matrix("geometry.payload_joint", 6, 3, "parameter", g["payload_joint"], "m",
+                                          "Payload joint centre in frame P")
+        self.s_home = self.real_vector("geometry.home_position", 3, "parameter", g["home_position"], "m",
+                                       "Position of P's origin in O at the home pose")
+        self.v_mass = self.real("payload.mass", "parameter", d["payload"]["mass"], "kg", "Payload mass", min=0.0)
+        self.s_com = self.real_vector("payload.com", 3, "parameter", d["payload"]["com"], "m", "Payload centre of mass in P")
+        self.s_inertia = self.real_matrix("payload.inertia", 3, 3, "parameter", d["payload"]["inertia"], "kg.m2",
+                                          "Payload inertia tensor about its centre of mass, P axes")
+        lg = d["leg"]
+        self.s_k = self.real_vector("leg.stiffness", 6, "parameter", lg["stiffness"], "N/m", "Leg spring stiffness")
+        self.s_c = self.real_vector("leg.damping", 6, "parameter", lg["damping"], "N.s/m", "Leg damping")
+        self.s_l0 = self.real_vector("leg.free_length", 6, "parameter", lg["free_length"], "m", "Leg spring free length")
+        self.v_leg = {}
+        for part, label in (("upper", "mover (upper leg)"), ("lower", "stator (lower leg)")):
+            p = lg[part]
+            joint = "payload" if part == "upper" else "base"
+            self.v_leg[part] = (
+                self.real(f"leg.{part}.mass", "parameter", p["mass"], "kg", f"Mass of each {label}", min=0.0),
+                self.real(f"leg.{part}.com_distance", "parameter", p["com_distance"], "m",
+                          f"Distance from the {joint} joint to the {label} centre of mass", min=0.0),
+                self.real(f"leg.{part}.inertia_axial", "parameter", p["inertia_axial"], "kg.m2",
+                          f"Axial moment of inertia of the {label} about its centre of mass", min=0.0),
+                self.real(f"leg.{part}.inertia_transverse", "parameter", p["inertia_transverse"], "kg.m2",
+                          f"Transverse moment of inertia of the {label} about its centre of mass", min=0.0),
+            )
+        self.s_g = self.real_vector("gravity", 3, "parameter", d["gravity"], "m/s2", "Gravitational acceleration in O")
+        self.s_x0 = self.real_vector("initial.pose", 6, "parameter", 0.0, POSE_UNITS, "Payload pose at the start time")
+        self.s_v0 = self.real_vector("initial.velocity", 6, "parameter", 0.0, VEL_UNITS, "Payload velocity at the start time")
+        self.p_slice = slice(start, self.s_v0.stop)
+        self.string("solver.mode", "linear",
+                    "linear: exact discretisation of the plant linearised about its equilibrium (default, fast); "
+                    "nonlinear: full nonlinear dynamics integrated with RK4 substeps")
+        self.integer("solver.substeps", 1, "RK4 steps per communication step in nonlinear mode (>= 1)")
+        self.finalize()
+        # --- model structure: no direct feedthrough in step mode (default: no output dependencies)
+        inputs = self.names_in(self.u_slice)
+        params = self.names_in(self.p_slice)
+        by = {n: [] for n in self.names_in(self.y_slice)}
+        for n in by:
+            if n.startswith("payload.pose"):
+                by[n] = self.names_in(self.s_x0)
+            elif n.startswith("payload.velocity"):
+                by[n] = self.names_in(self.s_x0) + self.names_in(self.s_v0)
+            else:
+                by[n] = inputs + params
+        self.initial_dependencies = by
+        self._cache_key = None
+        self._discrete = {}
+
+    # ------------------------------------------------------------------ model
+    def _platform(self) -> Platform:
+        v = self.values
+        base = v[self.s_base].reshape(6, 3)
+        payload = v[self.s_payload].reshape(6, 3)
+        up = [v[i] for i in self.v_leg["upper"]]
+        lo = [v[i] for i in self.v_leg["lower"]]
+        from stewart_model.params import Geometry, Legs, Payload
+
+        return Platform(
+            geometry=Geometry(base, payload, v[self.s_home]),
+            payload=Payload(v[self.v_mass], v[self.s_com], v[self.s_inertia].reshape(3, 3)),
+            legs=Legs(
+                stiffness=v[self.s_k], damping=v[self.s_c], free_length=v[self.s_l0],
+                upper_mass=up[0], upper_com_distance=up[1], upper_inertia=[up[2], up[3]],
+                lower_mass=lo[0], lower_com_distance=lo[1], lower_inertia=[lo[2], lo[3]],
+            ),
+            gravity=v[self.s_g],
+        )
+
+    def _model(self):
+        """(mode, Dynamics, equilibrium state, LinearModel or None), cached on the parameters."""
+        mode = self.other("solver.mode")
+        substeps = self.other("solver.substeps")
+        if mode not in MODES:
+            raise ParameterError("solver.mode", mode, f"must be one of {', '.join(MODES)}")
+        if not isinstance(substeps, int) or substeps < 1:
+            raise ParameterError("solver.substeps", substeps, "must be an integer >= 1")
+        key = (self.values[self.p_slice].tobytes(), mode)
+        if key != self._cache_key:
+            dyn = Dynamics(self._platform())
+            xeq = equilibrium(dyn)
+            lin = linearize(dyn, xeq) if mode == "linear" else None
+            self._model_value = (mode, dyn, xeq, lin)
+            self._discrete = {}
+            self._cache_key = key
+        return self._model_value
+
+    def _initial_state(self, dyn):
+        pose = self.values[self.s_x0]
+        rate = self.values[self.s_v0]
+        X = np.concatenate([pose, rate[:3], omega_matrix(pose[3:]) @ rate[3:]])
+        L = dyn.platform.geometry.home_lengths()
+        if not np.all(np.isfinite(X)) or pose[:3] @ pose[:3] >= L.min() ** 2:
+            raise ParameterError("initial.pose", pose.tolist(), f"must be finite and within {L.min():.3g} m of home")
+        return X
+
+    def _fail(self, err: Exception):
+        self.log(str(err), status=Fmi2Status.error, category="logStatusError")
+        raise err
+
+    def update_initial_outputs(self):
+        try:
+            mode, dyn, xeq, lin = self._model()
+            X = self._initial_state(dyn)
+        except ParameterError as e:
+            self._fail(e)
+        u = self.values[self.u_slice]
+        if lin is None:
+            y = dyn.outputs(X, BaseMotion(u[12:18], u[18:24], u[24:30]), u[0:6], u[6:12])
+        else:
+            y = lin.y0 + lin.C @ (X - xeq) + lin.D @ u
+        self.values[self.y_slice] = y
+
+    def initialize(self):
+        try:
+            mode, dyn, xeq, lin = self._model()
+            X = self._initial_state(dyn)
+        except ParameterError as e:
+            self._fail(e)
+        self.mode = mode
+        self.dyn = dyn
+        self.xeq = xeq
+        self.substeps = self.other("solver.substeps")
+        self.X = X.copy()  # nonlinear state
+        v = self.values
+        self.xin = v[self.x_slice.start:self.one_slice.stop]  # [x - xeq, u, 1], a view
+        self.r = v[self.xn_slice.start:self.y_slice.stop]  # [x_next - xeq, y], a view
+        assert self.xin.size == 43 and self.r.size == 42
+        v[self.x_slice] = X - xeq
+        v[self.one_slice] = 1.0
+        self._xin_x, self._r_x, self._r_pos = self.xin[:12], self.r[:12], self.r[:3]
+        self.limit2 = float(dyn.platform.geometry.home_lengths().min() ** 2)
+        self._h = None
+        self.update_initial_outputs()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, t, h):
+        if self.mode == "linear":
+            if h != self._h:
+                self._set_step(h)
+            np.dot(self._W, self.xin, out=self.r)  # outputs land in place
+            x, y, z = self._r_pos.tolist()
+            if not x * x + y * y + z * z < self.limit2:  # also catches NaN
+                return self._step_error(t, h)
+            self._xin_x[:] = self._r_x
+            return None
+        v = self.values
+        u = v[self.u_slice]
+        base = BaseMotion(u[12:18].copy(), u[18:24].copy(), u[24:30].copy())
+        X = rk4_step(self.dyn, self.X, h, self.substeps, base, u[0:6].copy(), u[6:12].copy())
+        if not (np.all(np.isfinite(X)) and float(X[:3] @ X[:3]) < self.limit2):
+            return self._step_error(t, h)
+        self.X = X
+        v[self.y_slice] = self.dyn.outputs(X, base.taylor(h), u[0:6], u[6:12])
+        return None
+
+    def _set_step(self, h):
+        W = self._discrete.get(h)
+        if W is None:
+            W = self._discrete[h] = DiscreteLinearPlant(self._model()[3], h).W
+        self._W, self._h = W, h
+
+    def _step_error(self, t, h):
+        bad = self.first_nonfinite(self.u_slice)
+        if bad is not None:
+            return (f"input {bad} = {self.values[self.vr(bad)]!r} is not finite in the step from t = {t:.6g} s; "
+                    "every input must be a finite number")
+        return (f"the payload state diverged in the step from t = {t:.6g} s to {t + h:.6g} s "
+                f"(displacement beyond the shortest leg length, {self.limit2 ** 0.5:.3g} m); "
+                "check the inputs' magnitudes and the controller's stability")
+
+    # ------------------------------------------------------------------ FMU state
+    # the linear state lives in self.values and is saved with it
+    def internal_state(self):
+        return {"X": self.X.tolist()} if self.initialized else {}
+
+    def restore_internal_state(self, state):
+        if state:
+            self.X = np.array(state["X"])
