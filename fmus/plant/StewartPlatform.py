@@ -9,8 +9,9 @@ physics in :mod:`stewart_model`. Two solver modes (``solver.mode``):
   communication step.
 
 Both hold forces and wrench constant over a step and integrate the base motion as
-the Taylor polynomial of its pose, velocity and acceleration (INTERFACE.md, "Time
-and holds"). See ``fmus/plant/README.md``.
+the fourth-order Taylor polynomial of its pose, from the pose and its first four
+derivatives at the step's start (INTERFACE.md, "Time and holds"). See
+``fmus/plant/README.md``.
 """
 from __future__ import annotations
 
@@ -27,6 +28,8 @@ from stewart_model.rotations import omega_matrix
 POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
 VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
 ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
+JERK_UNITS = ["m/s3", "m/s3", "m/s3", "rad/s3", "rad/s3", "rad/s3"]
+SNAP_UNITS = ["m/s4", "m/s4", "m/s4", "rad/s4", "rad/s4", "rad/s4"]
 WRENCH_UNITS = ["N", "N", "N", "N.m", "N.m", "N.m"]
 MODES = ("linear", "nonlinear")
 
@@ -41,7 +44,7 @@ class StewartPlatform(ArraySlave):
         super().__init__(**kwargs)
         d = load_calibrated().to_dict()
         # Layout of self.values for the linear mode's in-place step
-        #   [x (12) | inputs (30) | 1 | x_next (12) | outputs (30) | parameters]
+        #   [x (12) | inputs (42) | 1 | x_next (12) | outputs (30) | parameters]
         # so that [x_next; y] = W @ [x; u; 1] is one np.dot between two views.
         self.x_slice = self.reserve(12)
         # --- inputs (order = stewart_model.linearize input vector)
@@ -51,7 +54,11 @@ class StewartPlatform(ArraySlave):
                          "External force at the payload centre of mass (1-3) and torque about it (4-6), in O")
         self.real_vector("base.pose", 6, "input", 0.0, POSE_UNITS, "Base displacement from home: position in O, Cardan angles")
         self.real_vector("base.velocity", 6, "input", 0.0, VEL_UNITS, "Time derivative of base.pose")
-        last = self.real_vector("base.acceleration", 6, "input", 0.0, ACC_UNITS, "Second time derivative of base.pose")
+        self.real_vector("base.acceleration", 6, "input", 0.0, ACC_UNITS, "Second time derivative of base.pose")
+        self.real_vector("base.jerk", 6, "input", 0.0, JERK_UNITS,
+                         "Third time derivative of base.pose (shapes the hold within a step; 0 if unknown)")
+        last = self.real_vector("base.snap", 6, "input", 0.0, SNAP_UNITS,
+                                "Fourth time derivative of base.pose (shapes the hold within a step; 0 if unknown)")
         self.u_slice = slice(first.start, last.stop)
         self.one_slice = self.reserve(1, 1.0)
         self.xn_slice = self.reserve(12)
@@ -176,7 +183,7 @@ class StewartPlatform(ArraySlave):
         if lin is None:
             y = dyn.outputs(X, BaseMotion(u[12:18], u[18:24], u[24:30]), u[0:6], u[6:12])
         else:
-            y = lin.y0 + lin.C @ (X - xeq) + lin.D @ u
+            y = lin.y0 + lin.C @ (X - xeq) + lin.D @ u[:30]
         self.values[self.y_slice] = y
 
     def initialize(self):
@@ -193,7 +200,7 @@ class StewartPlatform(ArraySlave):
         v = self.values
         self.xin = v[self.x_slice.start:self.one_slice.stop]  # [x - xeq, u, 1], a view
         self.r = v[self.xn_slice.start:self.y_slice.stop]  # [x_next - xeq, y], a view
-        assert self.xin.size == 43 and self.r.size == 42
+        assert self.xin.size == 55 and self.r.size == 42
         v[self.x_slice] = X - xeq
         v[self.one_slice] = 1.0
         self._xin_x, self._r_x, self._r_pos = self.xin[:12], self.r[:12], self.r[:3]
@@ -214,7 +221,7 @@ class StewartPlatform(ArraySlave):
             return None
         v = self.values
         u = v[self.u_slice]
-        base = BaseMotion(u[12:18].copy(), u[18:24].copy(), u[24:30].copy())
+        base = BaseMotion(u[12:18].copy(), u[18:24].copy(), u[24:30].copy(), u[30:36].copy(), u[36:42].copy())
         X = rk4_step(self.dyn, self.X, h, self.substeps, base, u[0:6].copy(), u[6:12].copy())
         if not (np.all(np.isfinite(X)) and float(X[:3] @ X[:3]) < self.limit2):
             return self._step_error(t, h)

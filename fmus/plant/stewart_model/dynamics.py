@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .params import Platform
-from .rotations import omega_matrix, omega_matrix_dot, rotation, skew
+from .rotations import omega_matrix, omega_matrix_dot, omega_to_rates, rotation, skew
 
 __all__ = ["Dynamics", "BaseMotion", "N_STATE", "N_OUTPUT"]
 
@@ -33,39 +33,63 @@ N_STATE = 12
 N_OUTPUT = 30
 
 
+# Levi-Civita symbol as a (9, 3) matrix: cross(a, b)_i = sum_jk eps_ijk a_j b_k
+_EPS = np.zeros((9, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _EPS[3 * _j + _k, _i] = 1.0
+    _EPS[3 * _k + _j, _i] = -1.0
+_ONES3 = np.ones(3)
+
+
 def _cross(a, b):
-    # np.cross is complex-safe but slow for small arrays; explicit components are faster.
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], -1)
+    """Row-wise cross product of (..., 3) arrays (broadcasting), complex-safe.
+
+    One outer product and one matrix product: much cheaper than ``np.cross`` for
+    the six-leg arrays here.
+    """
+    o = a[..., :, None] * b[..., None, :]
+    return o.reshape(o.shape[:-2] + (9,)) @ _EPS
 
 
 def _dot(a, b):
-    return np.sum(a * b, axis=-1)
+    return (a * b) @ _ONES3
 
 
 @dataclass(frozen=True)
 class BaseMotion:
-    """Base pose, velocity and acceleration in the INTERFACE.md form.
+    """Base pose and its time derivatives in the INTERFACE.md form.
 
-    ``pose`` is the base displacement from home [m, rad]; ``velocity`` and
-    ``acceleration`` are its first and second time derivatives (Cardan rates).
+    ``pose`` is the base displacement from home [m, rad]; ``velocity``,
+    ``acceleration``, ``jerk`` and ``snap`` are its first to fourth time derivatives
+    (Cardan rates). Jerk and snap only shape the hold within a step
+    (:meth:`taylor`); the dynamics use pose, velocity and acceleration.
     """
 
     pose: np.ndarray
     velocity: np.ndarray
     acceleration: np.ndarray
+    jerk: np.ndarray | None = None
+    snap: np.ndarray | None = None
 
     @classmethod
     def at_rest(cls) -> "BaseMotion":
         z = np.zeros(6)
-        return cls(z, z, z)
+        return cls(z, z, z, z, z)
 
     def taylor(self, s: float) -> "BaseMotion":
-        """The second-order (Taylor) hold: the motion ``s`` seconds later, assuming
-        constant acceleration over the communication step."""
+        """The motion ``s`` seconds later by the fourth-order Taylor polynomial of the pose
+        (the hold within a communication step, INTERFACE.md "Time and holds")."""
         p, v, a = self.pose, self.velocity, self.acceleration
-        return BaseMotion(p + v * s + 0.5 * s * s * a, v + a * s, a)
+        j = np.zeros(6) if self.jerk is None else self.jerk
+        q = np.zeros(6) if self.snap is None else self.snap
+        s2, s3, s4 = s * s, s * s * s, s * s * s * s
+        return BaseMotion(
+            p + v * s + a * (s2 / 2) + j * (s3 / 6) + q * (s4 / 24),
+            v + a * s + j * (s2 / 2) + q * (s3 / 6),
+            a + j * s + q * (s2 / 2),
+            j + q * s,
+            q,
+        )
 
 
 class Dynamics:
@@ -182,7 +206,12 @@ class Dynamics:
         M11 = self.m * np.eye(3) + np.sum(Q, axis=0)
         M12 = -self.m * rhot - np.sum(QR, axis=0)
         M22 = Io - self.m * rhot @ rhot - np.sum(rt @ QR, axis=0)
-        return np.block([[M11, M12], [M12.T, M22]])
+        M = np.empty((6, 6), dtype=M11.dtype)
+        M[:3, :3] = M11
+        M[:3, 3:] = M12
+        M[3:, :3] = M12.T
+        M[3:, 3:] = M22
+        return M
 
     def mass_matrix(self, payload_pose, base_pose=None):
         """Mass matrix M(q) of eq. 13 (J_p, corrected) for the twist ``[v, omega]``."""
@@ -202,8 +231,7 @@ class Dynamics:
         """State derivative ``X_dot = [v, theta_dot, v_dot, omega_dot]``."""
         M, rhs, _, _ = self._evaluate(X, base, Fa, wrench)
         nud = np.linalg.solve(M, rhs)
-        thd = np.linalg.solve(omega_matrix(X[3:6]), X[9:12])
-        return np.concatenate([X[6:9], thd, nud])
+        return np.concatenate([X[6:9], omega_to_rates(X[3:6], X[9:12]), nud])
 
     def outputs(self, X, base: BaseMotion, Fa, wrench):
         """INTERFACE.md outputs: pose, velocity, acceleration (pose derivatives),
@@ -211,9 +239,8 @@ class Dynamics:
         M, rhs, l, ld = self._evaluate(X, base, Fa, wrench)
         nud = np.linalg.solve(M, rhs)
         theta = X[3:6]
-        E = omega_matrix(theta)
-        thd = np.linalg.solve(E, X[9:12])
-        thdd = np.linalg.solve(E, nud[3:] - omega_matrix_dot(theta, thd) @ thd)
+        thd = omega_to_rates(theta, X[9:12])
+        thdd = omega_to_rates(theta, nud[3:] - omega_matrix_dot(theta, thd) @ thd)
         return np.concatenate([X[:6], X[6:9], thd, nud[:3], thdd, l, ld])
 
     # ------------------------------------------------------------------ energy

@@ -1,9 +1,9 @@
 """Fixed-step integration of the nonlinear plant over one communication step.
 
-Within a step the base motion is the Taylor polynomial of the pose, velocity and
-acceleration given at the step's start (second-order hold, DESIGN.md "Time and
-coupling"); actuator forces and the external wrench are held constant (zero-order
-hold).
+Within a step the base motion is the fourth-order Taylor polynomial of the pose,
+from the pose and its first four derivatives given at the step's start
+(INTERFACE.md "Time and holds"); actuator forces and the external wrench are held
+constant (zero-order hold).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ def rk4_step(dyn: Dynamics, X, h: float, substeps: int, base: BaseMotion, Fa, wr
     substeps : int
         Number of RK4 steps within ``h`` (>= 1).
     base : BaseMotion
-        Base pose, velocity and acceleration at the start of the step.
+        Base pose and its derivatives at the start of the step.
     Fa, wrench : (6,) ndarray
         Actuator forces [N] and external wrench [N, N m], held over the step.
 

@@ -3,10 +3,12 @@
 The linearisation is taken by the complex-step method (Squire & Trapp 1998), which
 is exact to rounding: ``df/dx_j = Im f(x + i h e_j) / h`` with ``h = 1e-30``.
 
-Input vector ``u`` (30), in the INTERFACE.md order: actuator forces (6) [N],
-external wrench (6) [N, N m], base pose (6), base velocity (6), base acceleration
-(6). Output vector ``y`` (30): payload pose, velocity, acceleration (6 each), leg
-lengths (6), leg velocities (6).
+Input vector ``u`` (30) of the continuous model, in the INTERFACE.md order:
+actuator forces (6) [N], external wrench (6) [N, N m], base pose (6), base
+velocity (6), base acceleration (6). The discrete plant takes the base jerk (6)
+and snap (6) as well (42 inputs): they shape the hold within a step. Output vector
+``y`` (30): payload pose, velocity, acceleration (6 each), leg lengths (6), leg
+velocities (6).
 """
 from __future__ import annotations
 
@@ -26,17 +28,22 @@ __all__ = [
     "Mode",
     "modes",
     "N_INPUT",
+    "N_HOLD_INPUT",
     "INPUT_SLICES",
     "OUTPUT_SLICES",
 ]
 
 N_INPUT = 30
+#: inputs of the discrete plant: the continuous model's, then the base jerk and snap
+N_HOLD_INPUT = 42
 INPUT_SLICES = {
     "force": slice(0, 6),
     "wrench": slice(6, 12),
     "base_pose": slice(12, 18),
     "base_velocity": slice(18, 24),
     "base_acceleration": slice(24, 30),
+    "base_jerk": slice(30, 36),
+    "base_snap": slice(36, 42),
 }
 OUTPUT_SLICES = {
     "pose": slice(0, 6),
@@ -112,21 +119,27 @@ def linearize(dyn: Dynamics, x0=None, u0=None, step: float = 1e-30) -> LinearMod
 def equilibrium(dyn: Dynamics, tol: float = 1e-13, max_iter: int = 50) -> np.ndarray:
     """Static equilibrium state (payload pose, zero twist) with the base at home.
 
-    Newton's method on the six static equations; returns the 12-state.
+    Newton's method on the six static equations, stopped when the residual
+    acceleration is below ``tol`` (relative to gravity, if any) or the update has
+    reached rounding; returns the 12-state.
     """
     x = np.zeros(N_STATE)
     zero = np.zeros(6)
     rest = BaseMotion.at_rest()
+    scale = max(1.0, float(np.max(np.abs(dyn.g))))
+    step = np.inf
     for _ in range(max_iter):
         r = dyn.twist_rates(x, rest, zero, zero)
-        if np.max(np.abs(r)) < tol:
+        if np.max(np.abs(r)) < tol * scale or step < 1e-15:
             return x
         J = np.empty((6, 6))
         for j in range(6):
             xj = x.astype(complex)
             xj[j] += 1e-30j
             J[:, j] = np.imag(dyn.twist_rates(xj, rest, zero, zero)) / 1e-30
-        x[:6] -= np.linalg.solve(J, r)
+        dx = np.linalg.solve(J, r)
+        x[:6] -= dx
+        step = float(np.max(np.abs(dx)))
     raise RuntimeError(f"no static equilibrium found (residual {np.max(np.abs(r)):.3g})")
 
 
@@ -134,41 +147,46 @@ class DiscreteLinearPlant:
     """Exact discretisation of a :class:`LinearModel` over the communication step.
 
     Forces and wrench are held constant over the step (zero-order hold); the base
-    motion follows the Taylor polynomial of its pose, velocity and acceleration at
-    the step's start (second-order hold), exactly as the nonlinear plant integrates
-    it. One step is a single matrix-vector product::
+    motion follows the fourth-order Taylor polynomial of its pose, built from the
+    pose, velocity, acceleration, jerk and snap at the step's start, exactly as the
+    nonlinear plant integrates it. One step is a single matrix-vector product::
 
         [x_{k+1}; y_{k+1}] = W @ [x_k; u_k; 1]
 
-    where ``y_{k+1}`` are the outputs at the end of the step (inputs still held).
+    with ``u`` the 42 inputs of :data:`INPUT_SLICES` and ``y_{k+1}`` the outputs at the
+    end of the step (inputs still held).
 
     Parameters
     ----------
     lin : LinearModel
     h : float
         Communication step [s].
+
+    Notes
+    -----
+    Why the fourth order: the legs' inertia makes the base *acceleration* a direct
+    path to the payload (eq. 13's J_b term), which dominates the passive
+    transmissibility at high frequency. With pose, velocity and acceleration only,
+    the acceleration is held constant over the step and that path lags by half a
+    step (14 deg at 1000 rad/s); with jerk and snap the phase error there is 0.3 deg.
     """
 
     def __init__(self, lin: LinearModel, h: float):
-        nx, nu = N_STATE, N_INPUT
+        nx, nu = N_STATE, N_HOLD_INPUT
         ib = INPUT_SLICES
-        # augmented generator: states x, base pose p, base velocity v, base acceleration a,
-        # held inputs F, w, and a constant 1 for the affine term f0.
+        # augmented generator: x, then the held inputs, the base derivative chain
+        # p' = v, v' = a, a' = j, j' = s, and a constant 1 for the affine term f0.
         n = nx + nu + 1
         G = np.zeros((n, n))
         G[:nx, :nx] = lin.A
-        G[:nx, nx:nx + nu] = lin.B
+        G[:nx, nx:nx + N_INPUT] = lin.B
         G[:nx, -1] = lin.f0
-        p0 = nx + ib["base_pose"].start
-        v0 = nx + ib["base_velocity"].start
-        a0 = nx + ib["base_acceleration"].start
-        G[p0:p0 + 6, v0:v0 + 6] = np.eye(6)
-        G[v0:v0 + 6, a0:a0 + 6] = np.eye(6)
+        chain = ["base_pose", "base_velocity", "base_acceleration", "base_jerk", "base_snap"]
+        for lo, hi in zip(chain[:-1], chain[1:]):
+            G[nx + ib[lo].start:nx + ib[lo].stop, nx + ib[hi].start:nx + ib[hi].stop] = np.eye(6)
         Phi = scipy.linalg.expm(G * h)
-        # x_{k+1} as a function of [x_k, u_k, 1] (deviations from x0, u0)
-        step = Phi[:nx, :]
-        # inputs at the end of the step, as a function of [x_k, u_k, 1]
-        u_end = Phi[nx:nx + nu, :]
+        step = Phi[:nx, :]  # x_{k+1} from [x_k, u_k, 1]
+        u_end = Phi[nx:nx + N_INPUT, :]  # continuous-model inputs at the end of the step
         out = lin.C @ step + lin.D @ u_end
         out[:, -1] += lin.y0
         self.W = np.vstack([step, out])
@@ -177,8 +195,13 @@ class DiscreteLinearPlant:
         self.nx, self.nu = nx, nu
 
     def step(self, x, u):
-        """Return ``(x_next, y_next)`` for deviations ``x`` and absolute inputs ``u``."""
-        xin = np.concatenate([x, np.asarray(u) - self.lin.u0, [1.0]])
+        """Return ``(x_next, y_next)`` for deviations ``x`` and absolute inputs ``u``
+        (30 or 42 entries; missing jerk and snap are zero)."""
+        u = np.asarray(u, dtype=float)
+        uu = np.zeros(N_HOLD_INPUT)
+        uu[: u.size] = u
+        uu[:N_INPUT] -= self.lin.u0
+        xin = np.concatenate([x, uu, [1.0]])
         r = self.W @ xin
         return r[: self.nx], r[self.nx:]
 

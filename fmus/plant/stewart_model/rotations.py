@@ -12,16 +12,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["rotation", "omega_matrix", "omega_matrix_dot", "rates_to_omega", "skew"]
+__all__ = ["rotation", "omega_matrix", "omega_matrix_dot", "rates_to_omega", "omega_to_rates", "skew"]
+
+
+# skew(v).reshape(9) == v @ _SKEW
+_SKEW = np.zeros((3, 9))
+for _r, _c, _k, _sgn in ((0, 1, 2, -1), (0, 2, 1, 1), (1, 0, 2, 1), (1, 2, 0, -1), (2, 0, 1, -1), (2, 1, 0, 1)):
+    _SKEW[_k, 3 * _r + _c] = _sgn
 
 
 def skew(v):
-    """Cross-product matrix, ``skew(a) @ b == cross(a, b)`` (paper eq. 14)."""
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    o = np.zeros_like(x)
-    return np.stack(
-        [np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2
-    )
+    """Cross-product matrix, ``skew(a) @ b == cross(a, b)`` (paper eq. 14); (..., 3) -> (..., 3, 3)."""
+    v = np.asarray(v)
+    return (v @ _SKEW).reshape(v.shape[:-1] + (3, 3))
 
 
 def rotation(theta):
@@ -71,3 +74,11 @@ def rates_to_omega(theta, theta_dot, theta_ddot):
     """
     E = omega_matrix(theta)
     return E @ theta_dot, E @ theta_ddot + omega_matrix_dot(theta, theta_dot) @ theta_dot
+
+
+def omega_to_rates(theta, omega):
+    """Cardan rates from the angular velocity, ``E(theta)^-1 @ omega`` in closed form."""
+    ct, st = np.cos(theta[1]), np.sin(theta[1])
+    cp, sp = np.cos(theta[2]), np.sin(theta[2])
+    phid = (cp * omega[0] + sp * omega[1]) / ct
+    return np.array([phid, -sp * omega[0] + cp * omega[1], omega[2] + st * phid])

@@ -1,0 +1,125 @@
+"""What every excitation signal shares: the evaluation protocol, time tolerance, checks.
+
+A signal is a scalar function of time ``p(t)`` with its exact first and second
+derivatives ``v(t) = p'(t)`` and ``a(t) = p''(t)``. :meth:`Signal.evaluate` returns
+``(p, v, a)``: plain floats for a scalar ``t`` (a fast path with :mod:`math`, used
+by the FMU once per communication step) and arrays of ``t``'s shape for an array.
+
+Discontinuities and the time tolerance
+--------------------------------------
+Signals that switch on or off (a sine's start, a rectangular pulse's edges, the
+ends of a sweep) are right-continuous: at the switching time the signal already has
+its new value. A time within :data:`TIME_TOL` (1 ns) *before* a switching time also
+counts as at it. Communication points computed as ``t_k + h`` by a master carry
+rounding errors of a few ulp (``0.0995 + 0.0005`` need not equal ``0.1``); without
+the tolerance a pulse meant to start on a communication point could start one step
+late or not at all, depending on how the master adds. 1 ns is far below any useful
+communication step and far above the rounding of times below 1e5 s.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Tuple, Union
+
+import numpy as np
+
+from .errors import ParameterError
+
+__all__ = ["Signal", "TIME_TOL"]
+
+#: a time this close before a switching time counts as at it [s]
+TIME_TOL = 1e-9
+
+Values = Tuple[Union[float, np.ndarray], Union[float, np.ndarray], Union[float, np.ndarray]]
+
+
+class Signal:
+    """Base of the excitation signals: ``evaluate(t) -> (p, v, a)``.
+
+    Subclasses are frozen dataclasses that validate their fields in
+    ``__post_init__`` and implement ``_scalar(t: float)`` and ``_array(t: ndarray)``.
+    """
+
+    def evaluate(self, t) -> Values:
+        """Displacement, velocity and acceleration at time(s) ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s].
+
+        Returns
+        -------
+        p, v, a : float or ndarray
+            The signal [m or rad], its first [/s] and second [/s2] time derivative,
+            exact (closed form); floats for a scalar ``t``, else arrays of ``t``'s
+            shape.
+        """
+        if isinstance(t, float):  # includes numpy.float64
+            return self._scalar(t)
+        if isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)):
+            return self._scalar(float(t))
+        ta = np.asarray(t, dtype=float)
+        if ta.ndim == 0:
+            return self._scalar(float(ta))
+        return self._array(ta)
+
+    @property
+    def breakpoints(self) -> Tuple[float, ...]:
+        """Times at which the signal or one of its first three derivatives jumps [s]."""
+        return ()
+
+    def _scalar(self, t: float) -> Tuple[float, float, float]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _array(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+        raise NotImplementedError
+
+
+# ---------------------------------------------------------------------- validation
+def real(name: str, value) -> float:
+    """``value`` as a finite float, or :class:`ParameterError`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ParameterError(name, value, "must be a real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(name, value, "must be finite")
+    return v
+
+
+def positive(name: str, value) -> float:
+    v = real(name, value)
+    if not v > 0.0:
+        raise ParameterError(name, value, "must be finite and > 0")
+    return v
+
+
+def nonnegative(name: str, value) -> float:
+    v = real(name, value)
+    if not v >= 0.0:
+        raise ParameterError(name, value, "must be finite and >= 0")
+    return v
+
+
+def integer(name: str, value, lo: int, hi: int | None = None) -> int:
+    """``value`` as an int in ``[lo, hi]``, or :class:`ParameterError`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise ParameterError(name, value, "must be an integer")
+    v = int(value)
+    if v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        raise ParameterError(name, value, f"must be an integer {rng}")
+    return v
+
+
+def choice(name: str, value, options) -> str:
+    if value not in options:
+        raise ParameterError(name, value, "must be one of " + ", ".join(repr(o) for o in options))
+    return value
+
+
+def setattrs(obj, **kw):
+    """Assign (normalised or derived) attributes of a frozen dataclass in ``__post_init__``."""
+    for k, v in kw.items():
+        object.__setattr__(obj, k, v)
