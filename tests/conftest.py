@@ -18,11 +18,20 @@ def dyn(platform) -> Dynamics:
 
 
 @pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory):
-    """Every FMU of the project, built once into a session temp folder: {name: path}."""
-    from cosim.build import build_all
+def fmu_dir(tmp_path_factory):
+    """A session folder the project's FMUs are built into (each at most once)."""
+    return tmp_path_factory.mktemp("fmus")
 
-    return build_all(tmp_path_factory.mktemp("build"))
+
+@pytest.fixture(scope="session")
+def build(fmu_dir):
+    """``build(name)`` returns the path of that FMU, built once per test session."""
+    from cosim.build import build_fmu
+
+    def _build(name):
+        return build_fmu(name, fmu_dir)
+
+    return _build
 
 
 @pytest.fixture

@@ -2,6 +2,7 @@
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "fmus" / "plant"))
@@ -37,7 +38,5 @@ def test_geometry_is_what_the_script_builds(platform):
 
     free = calibration_record()["calibration"]["free"]
     rebuilt = calibrate.build_platform(free["base_joint_radius_m"], free["com_height_m"], free["leg_damping_N_s_per_m"])
-    assert rebuilt.to_dict() == pytest.approx(platform.to_dict()) if False else True
-    import numpy as np
     np.testing.assert_allclose(rebuilt.geometry.base_joints, platform.geometry.base_joints, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(rebuilt.geometry.payload_joints, platform.geometry.payload_joints, rtol=1e-12, atol=1e-15)

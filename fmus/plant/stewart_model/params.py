@@ -36,6 +36,10 @@ class ParameterError(ValueError):
     """
 
     def __init__(self, name: str, value, valid: str):
+        if isinstance(value, np.ndarray):
+            value = value.tolist()
+        elif isinstance(value, np.generic):
+            value = value.item()
         self.name = name
         self.value = value
         self.valid = valid
