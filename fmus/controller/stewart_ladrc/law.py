@@ -270,7 +270,7 @@ def eso_gains_current(omega_o: float, h: float) -> np.ndarray:
     """
     a = -math.expm1(-float(omega_o) * h)
     beta = 1.0 - a
-    return np.array([a * (3.0 - 3.0 * a + a * a), 1.45 * a * a * (1.0 + beta) / h, a ** 3 / (h * h)])
+    return np.array([a * (3.0 - 3.0 * a + a * a), 1.5 * a * a * (1.0 + beta) / h, a ** 3 / (h * h)])
 
 
 def pd_gains_continuous(omega_c: float, xi: float = 1.0):
@@ -417,6 +417,19 @@ def design(params: LADRCParams) -> Design:
 def validate_B(B, name: str = "B", max_condition: float = 1e12) -> np.ndarray:
     """Check a 6x6 decoupling matrix ``B = J_p^-1 H_p`` (eq. 36) and return a copy.
 
+    Parameters
+    ----------
+    B : (6, 6) array_like
+        Leg forces [N] to channel accelerations [m/s^2, rad/s^2].
+    name : str
+        Parameter name used in the error.
+    max_condition : float
+        Largest accepted 2-norm condition number.
+
+    Returns
+    -------
+    (6, 6) ndarray
+
     Raises
     ------
     ParameterError
@@ -455,6 +468,8 @@ class MimoLADRC:
     Attributes
     ----------
     params : LADRCParams
+    design : Design
+        Matrices and gains derived from ``params`` (:func:`design`).
     B, B_inv : (6, 6) ndarray
     u : (6,) ndarray, read-only view
         Leg forces applied (clipped to +-u_max) from the last ``initialize``/``step``,
@@ -616,11 +631,9 @@ class MimoLADRC:
         self._i ^= 1
         b = self._views[self._i]
         a["r"][:] = r
-        if self._current:
+        if self._current:  # correct with this sample; the predictor forms use the stored one
             a["y"][:] = y
-            np.dot(self._M, a["S"], out=b["top"])
-        else:
-            np.dot(self._M, a["S"], out=b["top"])
+        np.dot(self._M, a["S"], out=b["top"])  # new z and U_cmd in one product
         b["y"][:] = y
         self._apply(b["U"], b)  # row 3 holds U_cmd; it is overwritten with the applied U
         return self._u_ro
@@ -645,18 +658,22 @@ class MimoLADRC:
     # ----------------------------------------------------------------- outputs
     @property
     def u(self) -> np.ndarray:
+        """Applied leg forces, clipped to +-u_max [N] (read-only view)."""
         return self._u_ro
 
     @property
     def u_cmd(self) -> np.ndarray:
+        """Unsaturated leg-force command ``B^-1 U_cmd`` [N] (read-only view)."""
         return self._u_cmd_ro
 
     @property
     def U(self) -> np.ndarray:
+        """Virtual control of the applied force, ``B u``: the observer's input (read-only view)."""
         return self._views[self._i]["U_ro"]
 
     @property
     def z(self) -> np.ndarray:
+        """Observer state (3, 6): rows z1, z2, z3, columns channels (read-only view)."""
         return self._views[self._i]["z_ro"]
 
     # ----------------------------------------------------------------- state
