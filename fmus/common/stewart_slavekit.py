@@ -183,6 +183,16 @@ class ArraySlave(Fmi2Slave):
         ]
         return slice(vrs[0], vrs[-1] + 1)
 
+    def real_array(self, name: str, shape, causality: str, start, unit: str, description: str, **kw) -> slice:
+        """Declare a scalar, vector or matrix by shape; returns the slice of its positions."""
+        shape = tuple(shape)
+        if shape == ():
+            p = self.real(name, causality, float(np.asarray(start)), unit, description, **kw)
+            return slice(p, p + 1)
+        if len(shape) == 1:
+            return self.real_vector(name, shape[0], causality, start, unit, description, **kw)
+        return self.real_matrix(name, shape[0], shape[1], causality, start, unit, description, **kw)
+
     def _non_real(self, cls, name, causality, start, description, variability):
         self._other[name] = start
         var = cls(

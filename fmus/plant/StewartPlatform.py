@@ -21,6 +21,7 @@ from pythonfmu.enums import Fmi2Status
 from stewart_slavekit import ArraySlave
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
 from stewart_model.calibrated import load_calibrated
+from stewart_model.parameter_table import PLATFORM_PARAMETERS, platform_from_values, platform_values
 from stewart_model.integrate import rk4_step
 from stewart_model.linearize import DiscreteLinearPlant, equilibrium, linearize
 from stewart_model.rotations import omega_matrix
@@ -42,7 +43,7 @@ class StewartPlatform(ArraySlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        d = load_calibrated().to_dict()
+        defaults = load_calibrated()
         # Layout of self.values for the linear mode's in-place step
         #   [x (12) | inputs (42) | 1 | x_next (12) | outputs (30) | parameters]
         # so that [x_next; y] = W @ [x; u; 1] is one np.dot between two views.
@@ -66,42 +67,18 @@ class StewartPlatform(ArraySlave):
         first = self.real_vector("payload.pose", 6, "output", 0.0, POSE_UNITS, "Payload displacement from home: position in O, Cardan angles")
         self.real_vector("payload.velocity", 6, "output", 0.0, VEL_UNITS, "Time derivative of payload.pose")
         self.real_vector("payload.acceleration", 6, "output", 0.0, ACC_UNITS, "Second time derivative of payload.pose")
-        self.real_vector("leg.length", 6, "output", d["leg"]["free_length"], "m", "Leg length, joint to joint")
+        self.real_vector("leg.length", 6, "output", defaults.legs.free_length, "m", "Leg length, joint to joint")
         last = self.real_vector("leg.velocity", 6, "output", 0.0, "m/s", "Rate of change of the leg length")
         self.y_slice = slice(first.start, last.stop)
-        # --- parameters
-        g = d["geometry"]
-        start = len(self._init_values)
-        self.s_base = self.real_matrix("geometry.base_joint", 6, 3, "parameter", g["base_joint"], "m", "Base joint centre in frame B")
-        self.s_payload = self.real_matrix("geometry.payload_joint", 6, 3, "parameter", g["payload_joint"], "m",
-                                          "Payload joint centre in frame P")
-        self.s_home = self.real_vector("geometry.home_position", 3, "parameter", g["home_position"], "m",
-                                       "Position of P's origin in O at the home pose")
-        self.v_mass = self.real("payload.mass", "parameter", d["payload"]["mass"], "kg", "Payload mass", min=0.0)
-        self.s_com = self.real_vector("payload.com", 3, "parameter", d["payload"]["com"], "m", "Payload centre of mass in P")
-        self.s_inertia = self.real_matrix("payload.inertia", 3, 3, "parameter", d["payload"]["inertia"], "kg.m2",
-                                          "Payload inertia tensor about its centre of mass, P axes")
-        lg = d["leg"]
-        self.s_k = self.real_vector("leg.stiffness", 6, "parameter", lg["stiffness"], "N/m", "Leg spring stiffness")
-        self.s_c = self.real_vector("leg.damping", 6, "parameter", lg["damping"], "N.s/m", "Leg damping")
-        self.s_l0 = self.real_vector("leg.free_length", 6, "parameter", lg["free_length"], "m", "Leg spring free length")
-        self.v_leg = {}
-        for part, label in (("upper", "mover (upper leg)"), ("lower", "stator (lower leg)")):
-            p = lg[part]
-            joint = "payload" if part == "upper" else "base"
-            self.v_leg[part] = (
-                self.real(f"leg.{part}.mass", "parameter", p["mass"], "kg", f"Mass of each {label}", min=0.0),
-                self.real(f"leg.{part}.com_distance", "parameter", p["com_distance"], "m",
-                          f"Distance from the {joint} joint to the {label} centre of mass", min=0.0),
-                self.real(f"leg.{part}.inertia_axial", "parameter", p["inertia_axial"], "kg.m2",
-                          f"Axial moment of inertia of the {label} about its centre of mass", min=0.0),
-                self.real(f"leg.{part}.inertia_transverse", "parameter", p["inertia_transverse"], "kg.m2",
-                          f"Transverse moment of inertia of the {label} about its centre of mass", min=0.0),
-            )
-        self.s_g = self.real_vector("gravity", 3, "parameter", d["gravity"], "m/s2", "Gravitational acceleration in O")
+        # --- parameters: the platform table (stewart_model.parameter_table), then the initial state
+        self.params = {}
+        for spec, value in zip(PLATFORM_PARAMETERS, platform_values(defaults).values()):
+            kw = {"min": spec.min} if spec.min is not None else {}
+            self.params[spec.name] = self.real_array(spec.name, spec.shape, "parameter", value, spec.unit,
+                                                     spec.description, **kw)
         self.s_x0 = self.real_vector("initial.pose", 6, "parameter", 0.0, POSE_UNITS, "Payload pose at the start time")
         self.s_v0 = self.real_vector("initial.velocity", 6, "parameter", 0.0, VEL_UNITS, "Payload velocity at the start time")
-        self.p_slice = slice(start, self.s_v0.stop)
+        self.p_slice = slice(self.params[PLATFORM_PARAMETERS[0].name].start, self.s_v0.stop)
         self.string("solver.mode", "linear",
                     "linear: exact discretisation of the plant linearised about its equilibrium (default, fast); "
                     "nonlinear: full nonlinear dynamics integrated with RK4 substeps")
@@ -125,22 +102,7 @@ class StewartPlatform(ArraySlave):
     # ------------------------------------------------------------------ model
     def _platform(self) -> Platform:
         v = self.values
-        base = v[self.s_base].reshape(6, 3)
-        payload = v[self.s_payload].reshape(6, 3)
-        up = [v[i] for i in self.v_leg["upper"]]
-        lo = [v[i] for i in self.v_leg["lower"]]
-        from stewart_model.params import Geometry, Legs, Payload
-
-        return Platform(
-            geometry=Geometry(base, payload, v[self.s_home]),
-            payload=Payload(v[self.v_mass], v[self.s_com], v[self.s_inertia].reshape(3, 3)),
-            legs=Legs(
-                stiffness=v[self.s_k], damping=v[self.s_c], free_length=v[self.s_l0],
-                upper_mass=up[0], upper_com_distance=up[1], upper_inertia=[up[2], up[3]],
-                lower_mass=lo[0], lower_com_distance=lo[1], lower_inertia=[lo[2], lo[3]],
-            ),
-            gravity=v[self.s_g],
-        )
+        return platform_from_values({name: v[sl] for name, sl in self.params.items()})
 
     def _model(self):
         """(mode, Dynamics, equilibrium state, LinearModel or None), cached on the parameters."""
