@@ -9,14 +9,23 @@ post-processing of the zip is needed; :func:`check_fmu` verifies the result with
 
 Built files go to ``build/`` (or a folder of the caller's choice), never into the
 source tree. A build is skipped when the sources' fingerprint is unchanged.
+
+The pythonfmu builder runs in a child interpreter: an FMU loaded in this process
+puts its ``resources/`` (which hold a copy of pythonfmu without its binaries) first
+on ``sys.path``, and a builder imported after that packs FMUs with no binaries.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 import logging
+import os
+import platform
 import shutil
+import subprocess
 import sys
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, List, Sequence
@@ -108,8 +117,6 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
     force : bool
         Rebuild even if the sources are unchanged.
     """
-    from pythonfmu.builder import FmuBuilder
-
     try:
         src = FMU_SOURCES[name]
     except KeyError:
@@ -135,15 +142,13 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
                 shutil.copytree(p, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
             else:
                 shutil.copy2(p, dst)
-            project.append(dst)
-        # the builder imports the script, which imports the bundled modules
-        sys.path.insert(0, str(stage / "files"))
-        try:
-            FmuBuilder.build_FMU(script, dest=fmu, project_files=project, **src.options)
-        except Exception as e:  # pythonfmu raises assorted types
-            raise BuildError(f"FMU {name}: pythonfmu build failed: {type(e).__name__}: {e}") from e
-        finally:
-            sys.path.remove(str(stage / "files"))
+            project.append(str(dst))
+        job = {"script": str(script), "dest": str(fmu), "files": project, "options": src.options}
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(stage / "files"), os.environ.get("PYTHONPATH", "")]))
+        proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(job)], cwd=stage, env=env,
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise BuildError(f"FMU {name}: pythonfmu build failed:\n{proc.stderr.strip()[-4000:]}")
     problems = check_fmu(fmu)
     if problems:
         raise BuildError(f"FMU {name} built but fails validation:\n  " + "\n  ".join(problems))
@@ -152,11 +157,36 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
     return fmu
 
 
+_CHILD = """
+import json, sys
+from pythonfmu.builder import FmuBuilder
+job = json.loads(sys.argv[1])
+FmuBuilder.build_FMU(job["script"], dest=job["dest"], project_files=job["files"], **job["options"])
+"""
+
+
+def _platform_dir() -> str:
+    bits = "64" if sys.maxsize > 2**32 else "32"
+    return {"linux": "linux", "win32": "win", "darwin": "darwin"}.get(sys.platform, sys.platform) + bits
+
+
 def check_fmu(path: Path | str) -> List[str]:
-    """Problems ``fmpy.validation.validate_fmu`` reports for an FMU (empty list if clean)."""
+    """Problems with an FMU: what ``fmpy.validation.validate_fmu`` reports, and a missing
+    binary for this platform (empty list if clean)."""
+    from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
-    return list(validate_fmu(str(path)))
+    problems = list(validate_fmu(str(path)))
+    try:
+        md = read_model_description(str(path))
+        ext = {"linux": ".so", "win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+        binary = f"binaries/{_platform_dir()}/{md.coSimulation.modelIdentifier}{ext}"
+        with zipfile.ZipFile(path) as z:
+            if binary not in z.namelist():
+                problems.append(f"{path}: no binary {binary} for this platform ({platform.platform()})")
+    except Exception as e:  # an unreadable FMU is reported by validate_fmu already
+        problems.append(f"{path}: {e}")
+    return problems
 
 
 def build_all(out_dir: Path | str = "build", force: bool = False, names: Sequence[str] | None = None) -> Dict[str, Path]:

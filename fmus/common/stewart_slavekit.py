@@ -13,6 +13,7 @@ for the whole process, so shared module names must hold identical files).
 """
 from __future__ import annotations
 
+import ctypes
 import math
 from typing import Dict, Iterable, List, Optional, Sequence
 
@@ -301,6 +302,27 @@ class ArraySlave(Fmi2Slave):
 
     def restore_internal_state(self, state: dict):
         pass
+
+    # ------------------------------------------------------------------ refusals
+    def refuse(self, err: Exception):
+        """Refuse to initialise (or go on) by raising ``err``; pythonfmu reports it as fmi2Fatal.
+
+        Put the parameter, its value and the valid range in the exception text:
+        pythonfmu logs the exception's repr. (Logging in the same callback before
+        raising makes pythonfmu 0.7.0 report "unknown error" instead.)
+
+        It also compensates a pythonfmu 0.7.0 bug: on an exception from a Python
+        callback, its C++ layer (``PySlaveInstance::handle_py_exception`` ->
+        ``cleanPyObject``) drops its references to the slave instance, its log queue
+        and the slave class, and ``fmi2FreeInstance`` drops them a second time; the
+        host process then crashes at a later garbage collection or instantiation
+        (measured: after 2 to 16 refusals in one process). One extra reference to
+        each, taken just before raising, balances the counts when the importer frees
+        the instance, and only leaks the instance if it does not.
+        """
+        for obj in (self, self.log_queue, type(self)):
+            ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+        raise err
 
     # ------------------------------------------------------------------ helpers
     def first_nonfinite(self, s: slice) -> Optional[str]:

@@ -16,7 +16,6 @@ derivatives at the step's start (INTERFACE.md, "Time and holds"). See
 from __future__ import annotations
 
 import numpy as np
-from pythonfmu.enums import Fmi2Status
 
 from stewart_slavekit import ArraySlave
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
@@ -131,16 +130,12 @@ class StewartPlatform(ArraySlave):
             raise ParameterError("initial.pose", pose.tolist(), f"must be finite and within {L.min():.3g} m of home")
         return X
 
-    def _fail(self, err: Exception):
-        self.log(str(err), status=Fmi2Status.error, category="logStatusError")
-        raise err
-
     def update_initial_outputs(self):
         try:
             mode, dyn, xeq, lin = self._model()
             X = self._initial_state(dyn)
         except ParameterError as e:
-            self._fail(e)
+            self.refuse(e)
         u = self.values[self.u_slice]
         if lin is None:
             y = dyn.outputs(X, BaseMotion(u[12:18], u[18:24], u[24:30]), u[0:6], u[6:12])
@@ -153,7 +148,7 @@ class StewartPlatform(ArraySlave):
             mode, dyn, xeq, lin = self._model()
             X = self._initial_state(dyn)
         except ParameterError as e:
-            self._fail(e)
+            self.refuse(e)
         self.mode = mode
         self.dyn = dyn
         self.xeq = xeq

@@ -2,9 +2,10 @@
 
 Each signal is a frozen, validated dataclass with ``evaluate(t) -> (p, v, a)``: the
 exact displacement, velocity and acceleration of one pose component, vectorised
-over ``t``. The FMU ``BaseExcitation`` puts one of them on one axis of
-``base.pose``; scripts build the same signals with :func:`make_signal` to compare
-against (see ``fmus/excitation/README.md``).
+over ``t``; ``derivatives(t) -> (p, v, a, j, s)`` adds the jerk and the snap, which
+the plant's fourth-order Taylor hold takes. The FMU ``BaseExcitation`` puts one
+signal on one axis of ``base.pose``; scripts build the same signals with
+:func:`make_signal` to compare against (see ``fmus/excitation/README.md``).
 
 Modules: :mod:`.base` (evaluation protocol, switching-time tolerance),
 :mod:`.signals` (:class:`NoSignal`, :class:`Sine`, :class:`Pulse`, :class:`Sweep`),

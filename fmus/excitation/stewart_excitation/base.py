@@ -1,19 +1,23 @@
 """What every excitation signal shares: the evaluation protocol, time tolerance, checks.
 
-A signal is a scalar function of time ``p(t)`` with its exact first and second
-derivatives ``v(t) = p'(t)`` and ``a(t) = p''(t)``. :meth:`Signal.evaluate` returns
-``(p, v, a)``: plain floats for a scalar ``t`` (a fast path with :mod:`math`, used
-by the FMU once per communication step) and arrays of ``t``'s shape for an array.
+A signal is a scalar function of time ``p(t)`` with its exact time derivatives.
+:meth:`Signal.evaluate` returns ``(p, v, a)`` (displacement, velocity,
+acceleration); :meth:`Signal.derivatives` returns ``(p, v, a, j, s)`` with the jerk
+``j = d3p/dt3`` and the snap ``s = d4p/dt4`` as well, which the plant's
+fourth-order Taylor hold takes (``fmus/INTERFACE.md``, "Time and holds"). Both give
+plain floats for a scalar ``t`` (a fast path with :mod:`math`, used by the FMU once
+per communication step) and arrays of ``t``'s shape for an array.
 
 Discontinuities and the time tolerance
 --------------------------------------
-Signals that switch on or off (a sine's start, a rectangular pulse's edges, the
-ends of a sweep) are right-continuous: at the switching time the signal already has
-its new value. A time within :data:`TIME_TOL` (1 ns) *before* a switching time also
-counts as at it. Communication points computed as ``t_k + h`` by a master carry
-rounding errors of a few ulp (``0.0995 + 0.0005`` need not equal ``0.1``); without
-the tolerance a pulse meant to start on a communication point could start one step
-late or not at all, depending on how the master adds. 1 ns is far below any useful
+Signals that switch (a sine's start, a rectangular pulse's edges, the ends of a
+sweep) are right-continuous: at the switching time the signal already has its new
+value. A time within :data:`TIME_TOL` (1 ns) *before* a switching time also counts
+as at it. Communication points computed as ``t_k + h`` or accumulated as
+``t += h`` by a master carry rounding errors of a few ulp (summing 0.5 ms two
+hundred times gives 0.10000000000000007, and other sums fall short); without the
+tolerance a pulse meant to start on a communication point could start one step
+late, depending on how the master adds. 1 ns is far below any useful
 communication step and far above the rounding of times below 1e5 s.
 """
 from __future__ import annotations
@@ -38,7 +42,8 @@ class Signal:
     """Base of the excitation signals: ``evaluate(t) -> (p, v, a)``.
 
     Subclasses are frozen dataclasses that validate their fields in
-    ``__post_init__`` and implement ``_scalar(t: float)`` and ``_array(t: ndarray)``.
+    ``__post_init__`` and implement ``_scalar(t: float)`` and ``_array(t: ndarray)``,
+    both returning the five values ``(p, v, a, j, s)``.
     """
 
     def evaluate(self, t) -> Values:
@@ -56,6 +61,23 @@ class Signal:
             exact (closed form); floats for a scalar ``t``, else arrays of ``t``'s
             shape.
         """
+        return self.derivatives(t)[:3]
+
+    def derivatives(self, t) -> Tuple:
+        """The signal and its first four time derivatives at time(s) ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time [s].
+
+        Returns
+        -------
+        p, v, a, j, s : float or ndarray
+            Displacement [m or rad], velocity [/s], acceleration [/s2], jerk [/s3]
+            and snap [/s4], exact; floats for a scalar ``t``, else arrays of ``t``'s
+            shape. Where a derivative jumps, its right-hand value.
+        """
         if isinstance(t, float):  # includes numpy.float64
             return self._scalar(t)
         if isinstance(t, numbers.Real) and not isinstance(t, (bool, np.bool_)):
@@ -67,13 +89,13 @@ class Signal:
 
     @property
     def breakpoints(self) -> Tuple[float, ...]:
-        """Times at which the signal or one of its first three derivatives jumps [s]."""
+        """Times at which the signal or one of its first five derivatives jumps [s]."""
         return ()
 
-    def _scalar(self, t: float) -> Tuple[float, float, float]:  # pragma: no cover - abstract
+    def _scalar(self, t: float) -> Tuple[float, ...]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _array(self, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    def _array(self, t: np.ndarray) -> Tuple[np.ndarray, ...]:  # pragma: no cover
         raise NotImplementedError
 
 

@@ -7,9 +7,10 @@ frequencies that are integer multiples (harmonics) of one fundamental ``w0``:
 
 with ``a = rms sqrt(2/n)``, ``m_j`` distinct integers, ``phi_j`` uniform on
 ``[0, 2 pi)`` drawn from ``numpy.random.default_rng(seed)``. Its derivatives are
-the exact sums ``v = a sum w_j cos(.)``, ``a = -a sum w_j^2 sin(.)``.
+the exact sums ``v = a sum w_j cos(.)``, ``a = -a sum w_j^2 sin(.)``,
+``j = -a sum w_j^3 cos(.)``, ``s = a sum w_j^4 sin(.)``.
 
-Why this shape (Pintelon & Schoukens, *System Identification*, ch. 2 and 5):
+Why this shape (see Pintelon & Schoukens [1] on periodic excitations):
 
 - **Periodic** with period ``T = 2 pi / w0``: over any whole number of periods
   every line falls exactly on a DFT bin of the record, so an H1 estimate
@@ -20,8 +21,8 @@ Why this shape (Pintelon & Schoukens, *System Identification*, ch. 2 and 5):
   with a random near-zero excitation (as it is for filtered noise), so ``Sxx``
   is never small at a line and H1 is well conditioned there. Between lines
   there is no excitation: estimate the response at the lines only.
-- **Random phases** keep the crest factor moderate (about 3 to 4 for many lines,
-  against ``sqrt(2 n)`` for equal phases) and make different seeds independent
+- **Random phases** keep the crest factor moderate (about 4 for 100 lines,
+  against ``sqrt(2 n)`` for equal cosine phases) and make different seeds independent
   realisations, for averaging over realisations or checking nonlinearity.
 - ``spacing="log"``: lines about equally spaced on a log axis (equal number per
   decade, power per decade constant), as suits a Bode or transmissibility plot
@@ -30,7 +31,7 @@ Why this shape (Pintelon & Schoukens, *System Identification*, ch. 2 and 5):
 References
 ----------
 .. [1] R. Pintelon and J. Schoukens, *System Identification: A Frequency Domain
-   Approach*, 2nd ed., Wiley-IEEE, 2012, sec. 2.2 (multisines), 5.2 (crest factor).
+   Approach*, 2nd ed., Wiley-IEEE Press, 2012.
 """
 from __future__ import annotations
 
@@ -117,8 +118,9 @@ class RandomMultisine(Signal):
     frequencies: np.ndarray = field(init=False, repr=False, compare=False)
     phases: np.ndarray = field(init=False, repr=False, compare=False)
     line_amplitude: float = field(init=False, repr=False, compare=False)
-    _aw: np.ndarray = field(init=False, repr=False, compare=False)
-    _aw2: np.ndarray = field(init=False, repr=False, compare=False)
+    _K: np.ndarray = field(init=False, repr=False, compare=False)
+    _w2: np.ndarray = field(init=False, repr=False, compare=False)
+    _phi2: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         rms = nonnegative("rms", self.rms)
@@ -160,9 +162,15 @@ class RandomMultisine(Signal):
         a = rms * math.sqrt(2.0 / n)
         for arr in (harmonics, w, phases):
             arr.setflags(write=False)
+        K = np.zeros((5, 2 * n))  # rows p, v, a, j, s; columns sin | cos of the lines
+        K[0, :n], K[1, n:], K[2, :n], K[3, n:], K[4, :n] = a, a * w, -a * w**2, -a * w**3, a * w**4
+        w2 = np.concatenate([w, w])
+        phi2 = np.concatenate([phases, phases + 0.5 * math.pi])
+        for arr in (K, w2, phi2):
+            arr.setflags(write=False)
         setattrs(self, rms=rms, w_min=w_min, w_max=w_max, n_lines=n, seed=seed, spacing=spacing,
-                 period=period, start=start, fundamental=w0, fundamental_period=2.0 * math.pi / w0, harmonics=harmonics,
-                 frequencies=w, phases=phases, line_amplitude=a, _aw=a * w, _aw2=a * w * w)
+                 period=period, start=start, fundamental=w0, fundamental_period=2.0 * math.pi / w0,
+                 harmonics=harmonics, frequencies=w, phases=phases, line_amplitude=a, _K=K, _w2=w2, _phi2=phi2)
 
     @property
     def breakpoints(self):
@@ -178,33 +186,26 @@ class RandomMultisine(Signal):
         p = self.line_amplitude * np.sin(np.outer(tau, self.frequencies) + self.phases).sum(axis=1)
         return float(np.abs(p).max() / self.rms)
 
+    # Evaluation: with w2 = [w, w] and phi2 = [phi, phi + pi/2], sin(w2 tau + phi2)
+    # holds the sines and the cosines of all lines, and K (5 x 2n) maps them to
+    # (p, v, a, j, s) in one product: one sin and one matrix product per time point.
     def _scalar(self, t):
         tau = t - self.start
         if tau < -TIME_TOL:
-            return 0.0, 0.0, 0.0
-        ph = self.frequencies * tau + self.phases
-        s = np.sin(ph)
-        return (self.line_amplitude * float(s.sum()), float(self._aw @ np.cos(ph)), -float(self._aw2 @ s))
+            return 0.0, 0.0, 0.0, 0.0, 0.0
+        return tuple((self._K @ np.sin(self._w2 * tau + self._phi2)).tolist())
 
     def _array(self, t):
         tau = t - self.start
         shape = tau.shape
         tau = tau.reshape(-1)
-        on = tau >= -TIME_TOL
-        p = np.zeros_like(tau)
-        v = np.zeros_like(tau)
-        a = np.zeros_like(tau)
-        # in blocks, to bound the (len(t), n) temporaries
-        idx = np.flatnonzero(on)
-        block = max(1, 2**20 // max(1, self.n_lines))
+        out = np.zeros((tau.size, 5))
+        idx = np.flatnonzero(tau >= -TIME_TOL)
+        block = max(1, 2**19 // self._w2.size)  # bound the (block, 2n) temporaries
         for k in range(0, idx.size, block):
             i = idx[k:k + block]
-            ph = np.outer(tau[i], self.frequencies) + self.phases
-            s = np.sin(ph)
-            p[i] = self.line_amplitude * s.sum(axis=1)
-            v[i] = np.cos(ph) @ self._aw
-            a[i] = -(s @ self._aw2)
-        return p.reshape(shape), v.reshape(shape), a.reshape(shape)
+            out[i] = np.sin(np.outer(tau[i], self._w2) + self._phi2) @ self._K.T
+        return tuple(out[:, j].reshape(shape) for j in range(5))
 
 
 def _distinct_harmonics(x: np.ndarray, m_lo: int, m_hi: int) -> np.ndarray:

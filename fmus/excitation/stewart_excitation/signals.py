@@ -2,10 +2,11 @@
 
 Each signal is a frozen dataclass validated on construction; ``evaluate(t)``
 returns the exact displacement ``p``, velocity ``v = dp/dt`` and acceleration
-``a = d2p/dt2`` (see :class:`~stewart_excitation.base.Signal`). All signals are zero
-before their ``start`` time and switch on right-continuously (at ``start`` they
-already have their new value; see :data:`~stewart_excitation.base.TIME_TOL` for
-the 1 ns tolerance at switching times).
+``a = d2p/dt2``, ``derivatives(t)`` also the jerk ``j`` and the snap ``s`` (see
+:class:`~stewart_excitation.base.Signal`). All signals are zero before their
+``start`` time and switch on right-continuously (at ``start`` they already have
+their new value; see :data:`~stewart_excitation.base.TIME_TOL` for the 1 ns
+tolerance at switching times).
 
 References
 ----------
@@ -23,14 +24,15 @@ import numpy as np
 from .base import TIME_TOL, Signal, choice, nonnegative, positive, real, setattrs
 from .errors import ParameterError
 
-__all__ = ["NoSignal", "Sine", "Pulse", "Sweep", "smoothstep"]
+__all__ = ["NoSignal", "Sine", "Pulse", "Sweep", "smoothstep", "SWEEP_LAWS"]
 
 SWEEP_LAWS = ("log", "linear")
+_ZERO5 = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
 class NoSignal(Signal):
-    """No excitation: ``p = v = a = 0`` at all times.
+    """No excitation: the signal and all its derivatives are 0 at all times.
 
     Examples
     --------
@@ -39,18 +41,19 @@ class NoSignal(Signal):
     """
 
     def _scalar(self, t):
-        return 0.0, 0.0, 0.0
+        return _ZERO5
 
     def _array(self, t):
-        z = np.zeros_like(t)
-        return z, z.copy(), z.copy()
+        return tuple(np.zeros_like(t) for _ in range(5))
 
 
 @dataclass(frozen=True)
 class Sine(Signal):
     """A sine switched on at ``start``.
 
-    ``p(t) = A sin(w (t - start) + phase)`` for ``t >= start``, 0 before.
+    ``p(t) = A sin(w (t - start) + phase)`` for ``t >= start``, 0 before; the
+    derivatives are the sine's: ``v = A w cos(.)``, ``a = -A w^2 sin(.)``,
+    ``j = -A w^3 cos(.)``, ``s = A w^4 sin(.)``.
 
     The start is **not smooth** in general. At ``t = start`` the outputs are the
     sine's own values (right-continuous): ``p = A sin(phase)``,
@@ -84,14 +87,13 @@ class Sine(Signal):
     frequency: float
     phase: float = 0.0
     start: float = 0.0
-    _Aw: float = field(init=False, repr=False, compare=False)
-    _Aw2: float = field(init=False, repr=False, compare=False)
+    _c: Tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         A = real("amplitude", self.amplitude)
         w = nonnegative("frequency", self.frequency)
         setattrs(self, amplitude=A, frequency=w, phase=real("phase", self.phase), start=real("start", self.start),
-                 _Aw=A * w, _Aw2=A * w * w)
+                 _c=(A, A * w, -A * w**2, -A * w**3, A * w**4))
 
     @property
     def breakpoints(self):
@@ -100,26 +102,38 @@ class Sine(Signal):
     def _scalar(self, t):
         tau = t - self.start
         if tau < -TIME_TOL:
-            return 0.0, 0.0, 0.0
+            return _ZERO5
         ph = self.frequency * tau + self.phase
-        s = math.sin(ph)
-        return self.amplitude * s, self._Aw * math.cos(ph), -self._Aw2 * s
+        s, c = math.sin(ph), math.cos(ph)
+        c0, c1, c2, c3, c4 = self._c
+        return c0 * s, c1 * c, c2 * s, c3 * c, c4 * s
 
     def _array(self, t):
         tau = t - self.start
         on = tau >= -TIME_TOL
         ph = self.frequency * tau + self.phase
-        s = np.sin(ph)
-        c = np.cos(ph)
-        return (np.where(on, self.amplitude * s, 0.0), np.where(on, self._Aw * c, 0.0), np.where(on, -self._Aw2 * s, 0.0))
+        s = np.where(on, np.sin(ph), 0.0)
+        c = np.where(on, np.cos(ph), 0.0)
+        c0, c1, c2, c3, c4 = self._c
+        return c0 * s, c1 * c, c2 * s, c3 * c, c4 * s
 
 
 def smoothstep(s):
-    """Quintic smoothstep ``S(s) = 10 s^3 - 15 s^4 + 6 s^5`` and its derivatives.
+    """Ninth-order smoothstep ``S(s)`` and its first four derivatives.
 
-    ``S(0) = 0``, ``S(1) = 1``, and ``S'`` and ``S''`` vanish at both ends, so a
-    ramp built from it joins constant levels with continuous displacement, velocity
-    and acceleration (C2); the third derivative (jerk) jumps by ``60`` at the ends.
+    ``S(s) = 126 s^5 - 420 s^6 + 540 s^7 - 315 s^8 + 70 s^9`` is the lowest-order
+    polynomial with ``S(0) = 0``, ``S(1) = 1`` and its first four derivatives zero
+    at both ends: a ramp built from it joins two constant levels with continuous
+    displacement, velocity, acceleration, jerk and snap (C4); the fifth derivative
+    jumps. With ``u = s (1 - s)`` and ``r = 1 - 2 s``::
+
+        S'    = 630 u^4
+        S''   = 2520 u^3 r
+        S'''  = 2520 u^2 (3 - 14 u)
+        S'''' = 15120 u r (1 - 7 u)
+
+    ``S(1/2) = 1/2``; the peaks are ``max S' = 2.461`` (at 1/2),
+    ``max |S''| = 9.372``, ``max |S'''| = 78.75``, ``max |S''''| = 622.5``.
 
     Parameters
     ----------
@@ -128,31 +142,43 @@ def smoothstep(s):
 
     Returns
     -------
-    S, dS, d2S : float or ndarray
-        ``S(s)``, ``S'(s) = 30 s^2 (1 - s)^2``, ``S''(s) = 60 s (1 - s)(1 - 2 s)``.
+    S, dS, d2S, d3S, d4S : float or ndarray
     """
+    u = s * (1.0 - s)
+    r = 1.0 - 2.0 * s
+    u2 = u * u
+    # S(s) = 1 - S(1 - s): evaluate the small end, for accuracy and exact symmetry
+    if isinstance(s, float):
+        S = _smoothstep0(s) if s <= 0.5 else 1.0 - _smoothstep0(1.0 - s)
+    else:
+        S = np.where(s <= 0.5, _smoothstep0(s), 1.0 - _smoothstep0(1.0 - s))
+    return S, 630.0 * u2 * u2, 2520.0 * u2 * u * r, 2520.0 * u2 * (3.0 - 14.0 * u), 15120.0 * u * r * (1.0 - 7.0 * u)
+
+
+def _smoothstep0(s):
     s2 = s * s
-    u = 1.0 - s
-    return s2 * s * (10.0 - 15.0 * s + 6.0 * s2), 30.0 * s2 * u * u, 60.0 * s * u * (1.0 - 2.0 * s)
+    return s2 * s2 * s * (126.0 + s * (-420.0 + s * (540.0 + s * (-315.0 + 70.0 * s))))
 
 
 @dataclass(frozen=True)
 class Pulse(Signal):
-    """A rectangular displacement pulse, with ideal or smooth (C2) edges.
+    """A rectangular displacement pulse, with ideal or smooth (C4) edges.
 
     **Ideal** (``edge = 0``): ``p = A`` for ``start <= t < start + width``, else 0,
-    and ``v = a = 0`` at all times. An ideal step has an infinite velocity (a Dirac
-    impulse of weight ``A``) and acceleration (a doublet), which no sampled signal
-    can carry; the outputs report the derivative *almost everywhere*, 0. The
-    consequence for a plant fed by this signal: it sees the base jump in position
-    between two communication points and no base velocity, so the impulse the
-    jump would deliver through rate-dependent forces (leg dampers ``c A`` per edge,
-    leg inertia) is absent. Results then depend on this edge model and on the
-    communication step; this is what the paper's Fig. 8 pulse (1e-3 m, 1 ms wide at
-    t = 0.1 s) leaves open.
+    and every derivative reported as 0 at all times. An ideal step has an infinite
+    velocity (a Dirac impulse of weight ``A``) and acceleration (a doublet), which
+    no sampled signal can carry; the outputs report the derivatives *almost
+    everywhere*, 0. The consequence for a plant fed by this signal: it sees the
+    base jump in position between two communication points and no base velocity,
+    so the impulse the jump would deliver through rate-dependent forces (leg
+    dampers, ``c A`` per edge; leg inertia) is absent. Results then depend on this
+    edge model and on the communication step; this is what the paper's Fig. 8
+    pulse (1e-3 m, 1 ms wide at t = 0.1 s) leaves open.
 
-    **Smooth** (``edge > 0``): each edge is a quintic smoothstep ramp of duration
-    ``edge`` (:func:`smoothstep`), with exact velocity and acceleration:
+    **Smooth** (``edge > 0``): each edge is a ramp of duration ``edge`` shaped by
+    the ninth-order :func:`smoothstep`, with exact derivatives up to the snap, all
+    continuous (C4; C2 would leave the jerk and snap outputs jumping at the four
+    corners, which the plant's fourth-order hold would then integrate across):
 
     - rise on ``[start, start + edge]``: ``p = A S((t - start)/edge)``,
     - plateau ``p = A`` on ``[start + edge, start + width]``,
@@ -162,7 +188,7 @@ class Pulse(Signal):
     ``start + edge/2`` and ``start + width + edge/2``, so ``width`` is the full
     width at half maximum and the area ``A width`` is that of the ideal pulse, for
     any ``edge``; the pulse's centroid is ``edge/2`` later than the ideal one's.
-    Peak velocity ``1.875 A/edge``, peak acceleration ``5.774 A/edge^2``.
+    Peak velocity ``2.461 A/edge``, peak acceleration ``9.372 A/edge^2``.
 
     A smooth edge only reaches a sampled-data plant if it spans several
     communication steps ``h``: the plant sees the signal at ``t_k`` only, and an
@@ -186,14 +212,15 @@ class Pulse(Signal):
     (0.001, 0.0, 0.0)
     >>> smooth = Pulse(amplitude=1e-3, width=1e-3, start=0.1, edge=2e-4)
     >>> p, v, a = smooth.evaluate(0.1001)                             # mid-rise
-    >>> round(p, 12), round(v, 9)
-    (0.0005, 9.375)
+    >>> round(p, 12), round(v, 6)
+    (0.0005, 12.304688)
     """
 
     amplitude: float
     width: float
     start: float
     edge: float = 0.0
+    _k: Tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         A = real("amplitude", self.amplitude)
@@ -201,7 +228,8 @@ class Pulse(Signal):
         e = nonnegative("edge", self.edge)
         if e > w:
             raise ParameterError("edge", self.edge, f"must be <= the pulse width ({w!r} s)")
-        setattrs(self, amplitude=A, width=w, edge=e, start=real("start", self.start))
+        k = (A, A / e, A / e**2, A / e**3, A / e**4) if e > 0.0 else (A, 0.0, 0.0, 0.0, 0.0)
+        setattrs(self, amplitude=A, width=w, edge=e, start=real("start", self.start), _k=k)
 
     @property
     def area(self) -> float:
@@ -217,35 +245,34 @@ class Pulse(Signal):
         tau = t - self.start
         A, w, e = self.amplitude, self.width, self.edge
         if e == 0.0:
-            return (A if -TIME_TOL <= tau < w - TIME_TOL else 0.0), 0.0, 0.0
+            return ((A if -TIME_TOL <= tau < w - TIME_TOL else 0.0), 0.0, 0.0, 0.0, 0.0)
         if tau <= 0.0 or tau >= w + e:
-            return 0.0, 0.0, 0.0
+            return _ZERO5
+        if e <= tau <= w:
+            return A, 0.0, 0.0, 0.0, 0.0
+        k0, k1, k2, k3, k4 = self._k
         if tau < e:
-            S, dS, d2S = smoothstep(tau / e)
-            return A * S, A * dS / e, A * d2S / (e * e)
-        if tau <= w:
-            return A, 0.0, 0.0
-        S, dS, d2S = smoothstep((tau - w) / e)
-        return A * (1.0 - S), -A * dS / e, -A * d2S / (e * e)
+            S, S1, S2, S3, S4 = smoothstep(tau / e)
+            return k0 * S, k1 * S1, k2 * S2, k3 * S3, k4 * S4
+        S, S1, S2, S3, S4 = smoothstep((tau - w) / e)
+        return k0 * (1.0 - S), -k1 * S1, -k2 * S2, -k3 * S3, -k4 * S4
 
     def _array(self, t):
         tau = t - self.start
         A, w, e = self.amplitude, self.width, self.edge
-        p = np.zeros_like(tau)
-        v = np.zeros_like(tau)
-        a = np.zeros_like(tau)
+        out = [np.zeros_like(tau) for _ in range(5)]
         if e == 0.0:
-            p[(tau >= -TIME_TOL) & (tau < w - TIME_TOL)] = A
-            return p, v, a
+            out[0][(tau >= -TIME_TOL) & (tau < w - TIME_TOL)] = A
+            return tuple(out)
+        out[0][(tau >= e) & (tau <= w)] = A
         rise = (tau > 0.0) & (tau < e)
-        flat = (tau >= e) & (tau <= w)
         fall = (tau > w) & (tau < w + e)
-        S, dS, d2S = smoothstep(tau[rise] / e)
-        p[rise], v[rise], a[rise] = A * S, A * dS / e, A * d2S / (e * e)
-        p[flat] = A
-        S, dS, d2S = smoothstep((tau[fall] - w) / e)
-        p[fall], v[fall], a[fall] = A * (1.0 - S), -A * dS / e, -A * d2S / (e * e)
-        return p, v, a
+        for mask, offset, sign in ((rise, 0.0, 1.0), (fall, w, -1.0)):
+            S = smoothstep((tau[mask] - offset) / e)
+            out[0][mask] = self._k[0] * (S[0] if sign > 0 else 1.0 - S[0])
+            for n in range(1, 5):
+                out[n][mask] = sign * self._k[n] * S[n]
+        return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -256,16 +283,22 @@ class Sweep(Signal):
     else 0, with ``Phi(0) = 0`` and the instantaneous frequency ``Phi'(tau)``:
 
     - ``law="log"`` (exponential): ``Phi' = w1 exp(k tau)``, ``k = ln(w2/w1)/T``,
-      ``Phi = w1 (exp(k tau) - 1)/k`` (``w1 tau`` if ``w1 = w2``); equal time per
-      decade.
+      ``Phi = w1 (exp(k tau) - 1)/k`` (``w1 tau`` if ``w1 = w2``), and
+      ``Phi^(n) = k^(n-1) Phi'``; equal time per decade.
     - ``law="linear"``: ``Phi' = w1 + c tau``, ``c = (w2 - w1)/T``,
-      ``Phi = w1 tau + c tau^2/2``.
+      ``Phi = w1 tau + c tau^2/2``, ``Phi'' = c``, higher derivatives 0.
 
-    The derivatives are exact: ``v = A Phi' cos(Phi)``,
-    ``a = A (Phi'' cos(Phi) - Phi'^2 sin(Phi))``. As for :class:`Sine`, the start
-    is a velocity jump (``p = 0``, ``v = A w1``), and the sweep ends abruptly at
-    ``start + duration`` (the outputs drop to 0 there, right-continuously).
-    Downward sweeps (``w_stop < w_start``) are allowed.
+    The derivatives are exact (chain rule, ``P_n`` the n-th derivative of ``Phi``,
+    ``sin`` and ``cos`` of ``Phi``)::
+
+        v = A P1 cos
+        a = A (P2 cos - P1^2 sin)
+        j = A ((P3 - P1^3) cos - 3 P1 P2 sin)
+        s = A ((P4 - 6 P1^2 P2) cos + (P1^4 - 4 P1 P3 - 3 P2^2) sin)
+
+    As for :class:`Sine`, the start is a velocity jump (``p = 0``, ``v = A w1``),
+    and the sweep ends abruptly at ``start + duration`` (the outputs drop to 0
+    there, right-continuously). Downward sweeps (``w_stop < w_start``) are allowed.
 
     Parameters
     ----------
@@ -313,50 +346,46 @@ class Sweep(Signal):
 
     def phase(self, t):
         """Phase ``Phi`` [rad] at time(s) ``t`` (the formula, also outside the sweep)."""
-        return self._phase(np.asarray(t, dtype=float) - self.start)
+        return self._phase(np.asarray(t, dtype=float) - self.start)[0]
 
     def instantaneous_frequency(self, t):
         """``Phi'`` [rad/s] at time(s) ``t`` (the formula, also outside the sweep)."""
-        return self._frequency(np.asarray(t, dtype=float) - self.start)
+        return self._phase(np.asarray(t, dtype=float) - self.start)[1]
 
-    def _phase(self, tau):
+    def _phase(self, tau, exp=np.exp, expm1=np.expm1):
+        """``Phi`` and its first four derivatives at ``tau``."""
+        w1 = self.w_start
         if self.law == "linear":
-            return self.w_start * tau + 0.5 * self._c * tau * tau
-        if self._k == 0.0:
-            return self.w_start * tau
-        return self.w_start * np.expm1(self._k * tau) / self._k
+            c = self._c
+            return w1 * tau + 0.5 * c * tau * tau, w1 + c * tau, c, 0.0, 0.0
+        k = self._k
+        if k == 0.0:
+            return w1 * tau, w1 + 0.0 * tau, 0.0, 0.0, 0.0
+        P1 = w1 * exp(k * tau)
+        return w1 * expm1(k * tau) / k, P1, k * P1, k * k * P1, k * k * k * P1
 
-    def _frequency(self, tau):
-        if self.law == "linear":
-            return self.w_start + self._c * tau
-        return self.w_start * np.exp(self._k * tau)
+    @staticmethod
+    def _chain(A, P, s, c):
+        """``A sin(Phi)`` and its first four derivatives from ``P = (Phi, Phi', ...)``."""
+        _, P1, P2, P3, P4 = P
+        P1s = P1 * P1
+        return (A * s,
+                A * P1 * c,
+                A * (P2 * c - P1s * s),
+                A * ((P3 - P1s * P1) * c - 3.0 * P1 * P2 * s),
+                A * ((P4 - 6.0 * P1s * P2) * c + (P1s * P1s - 4.0 * P1 * P3 - 3.0 * P2 * P2) * s))
 
     def _scalar(self, t):
         tau = t - self.start
         if tau < -TIME_TOL or tau >= self.duration - TIME_TOL:
-            return 0.0, 0.0, 0.0
-        w1, k = self.w_start, self._k
-        if self.law == "linear":
-            c = self._c
-            ph, dph, d2ph = w1 * tau + 0.5 * c * tau * tau, w1 + c * tau, c
-        elif k == 0.0:
-            ph, dph, d2ph = w1 * tau, w1, 0.0
-        else:
-            ekt = math.exp(k * tau)
-            ph, dph = w1 * math.expm1(k * tau) / k, w1 * ekt
-            d2ph = k * dph
-        s, c_ = math.sin(ph), math.cos(ph)
-        A = self.amplitude
-        return A * s, A * dph * c_, A * (d2ph * c_ - dph * dph * s)
+            return _ZERO5
+        P = self._phase(tau, math.exp, math.expm1)
+        return self._chain(self.amplitude, P, math.sin(P[0]), math.cos(P[0]))
 
     def _array(self, t):
         tau = t - self.start
         on = (tau >= -TIME_TOL) & (tau < self.duration - TIME_TOL)
         tau = np.clip(tau, -TIME_TOL, self.duration)  # no overflow outside the sweep
-        ph = self._phase(tau)
-        dph = self._frequency(tau)
-        d2ph = self._c if self.law == "linear" else self._k * dph
-        s, c = np.sin(ph), np.cos(ph)
-        A = self.amplitude
-        return (np.where(on, A * s, 0.0), np.where(on, A * dph * c, 0.0),
-                np.where(on, A * (d2ph * c - dph * dph * s), 0.0))
+        P = self._phase(tau)
+        out = self._chain(self.amplitude, P, np.sin(P[0]), np.cos(P[0]))
+        return tuple(np.where(on, x, 0.0) for x in out)

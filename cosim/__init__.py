@@ -1,0 +1,23 @@
+"""stewart-cosim's co-simulation master: FMI 2.0 co-simulation of SSP systems over FMPy.
+
+The master knows FMI and SSP and nothing of Stewart platforms. Entry points:
+
+- :func:`simulate_ssp` - run an ``.ssp`` and get a structured array (FMPy style);
+- :class:`Simulation` - set up once, step incrementally, reset, re-run;
+- :mod:`cosim.ssp` - read, write, pack and validate SSP files;
+- :mod:`cosim.recording` - observers: in-memory, CSV and HDF5 recorders;
+- :mod:`cosim.errors` - the typed exceptions.
+"""
+from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
+                     UnknownVariableError)
+from .master import DEFAULT_STEP_SIZE, SCHEMES, Simulation, simulate_ssp
+from .recording import BusLayout, CSVRecorder, HDF5Recorder, MemoryRecorder, Observer
+from .ssp import read_ssd, read_ssv, validate_ssp, validate_ssd, validate_ssv, write_ssd, write_ssv, pack_ssp
+
+__all__ = [
+    "simulate_ssp", "Simulation", "DEFAULT_STEP_SIZE", "SCHEMES",
+    "Observer", "BusLayout", "MemoryRecorder", "CSVRecorder", "HDF5Recorder",
+    "read_ssd", "read_ssv", "write_ssd", "write_ssv", "pack_ssp", "validate_ssd", "validate_ssv", "validate_ssp",
+    "CosimError", "FMICallError", "ConnectionCheckError", "SSPError", "ParameterBindingError",
+    "UnknownVariableError",
+]

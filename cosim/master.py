@@ -1,0 +1,1019 @@
+"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation FMUs over FMPy.
+
+Lifecycle (:class:`Simulation`), in the manner of libcosim's
+``setup() -> initialize() -> do_step()``:
+
+1. **Set-up** (constructor): read the SSP, extract each FMU once, read the model
+   descriptions, check every connection (causality, type, unit, one source per
+   input), resolve the parameter values (SSD bindings, run-time parameter sets,
+   start values), derive the stepping order. Nothing is instantiated yet.
+2. **Initialization** (:meth:`Simulation.initialize`, done on first use):
+   ``fmi2Instantiate``; start values and parameters set with their FMI types;
+   ``fmi2SetupExperiment``; ``fmi2EnterInitializationMode``; the initial exchange
+   (outputs to inputs, in data-flow order, repeated until nothing changes, so
+   values propagate through chains whose outputs depend on inputs in
+   initialization mode); ``fmi2ExitInitializationMode``; the values at t_0 go to
+   the observers.
+3. **Stepping** (:meth:`Simulation.advance`, :meth:`Simulation.step_until`): the
+   fixed-step loop, Gauss-Seidel or Jacobi.
+4. **End** (:meth:`Simulation.close`): ``fmi2Terminate`` and ``fmi2FreeInstance``
+   for every instance; on an error only the calls the FMI 2.0 standard allows
+   (after fmi2Discard terminate, after fmi2Error or fmi2Fatal only free).
+
+Time is an integer step count: t_k is the exact rational t_0 + k h (t_0 and h
+taken as the decimals they are written as) rounded once to a double, never an
+accumulated sum, so 20000 steps of 0.5 ms end at exactly 10.0 and three steps of
+0.1 s at exactly 0.3.
+
+Schemes
+-------
+``"jacobi"``
+    Every FMU gets its inputs from the outputs at t_k, all step, then all
+    outputs are read: inside a feedback loop each signal arrives one step late.
+``"gauss-seidel"`` (default)
+    The FMUs step one after the other in :attr:`Simulation.order`; an FMU that
+    steps later sees the t_k+1 outputs of those that stepped before it, the
+    others' at t_k. See :func:`cosim.coupling.stepping_order` for how the order
+    is derived when the SSD or the caller does not give one.
+
+The hot loop
+------------
+Every exchanged value lives in one float64 numpy array, the *bus*. Value
+references are resolved once into ctypes arrays. Per FMU and step there is one
+``fmi2SetReal`` (its inputs gathered from the bus with ``ndarray.take`` into a
+preallocated buffer whose pointer goes to the FMU; when the sources of an FMU's
+inputs occupy consecutive bus slots, which sorting the inputs by source makes the
+common case, the pointer goes straight into the bus and nothing is copied), one
+``fmi2DoStep`` and one ``fmi2GetReal`` writing straight into the FMU's slice of
+the bus; the raw ctypes functions are called and their status checked in place. Integer and Boolean
+connections go through a slower path with their own buffers. Observers
+(:mod:`cosim.recording`) see the bus after each step.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import os
+import shutil
+import sys
+import tempfile
+import weakref
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .coupling import (Endpoint, Link, close_matches, dataflow_order, resolve_connections, stepping_order,
+                       unconnected_inputs, variable_unit)
+from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
+                     UnknownVariableError)
+from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
+    vr_array
+from .parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
+from .recording import BusLayout, MemoryRecorder, Observer
+from .ssp import FMU_MIME_TYPE, SSPPackage, SystemStructure, binding_assignments, load_parameter_sets, read_ssd
+
+__all__ = ["Simulation", "simulate_ssp", "DEFAULT_STEP_SIZE", "SCHEMES"]
+
+_log = logging.getLogger("cosim.master")
+
+#: default communication step [s] (2 kHz)
+DEFAULT_STEP_SIZE = 5e-4
+SCHEMES = ("gauss-seidel", "jacobi")
+_SCHEME_ALIASES = {"gauss-seidel": "gauss-seidel", "gauss_seidel": "gauss-seidel", "gaussseidel": "gauss-seidel",
+                   "gs": "gauss-seidel", "sequential": "gauss-seidel", "jacobi": "jacobi", "parallel": "jacobi"}
+
+
+class _Failed(Exception):
+    """Internal: a raw FMI call in the loop returned > fmi2Warning."""
+
+    def __init__(self, index: int, function: str, status: int, k: int):
+        self.index, self.function, self.status, self.k = index, function, status, k
+
+
+def _remove_workdir(workdir: str) -> None:
+    """Delete the extracted FMUs and the ``sys.path`` entries pointing into them.
+
+    pythonfmu inserts each instance's ``resources`` folder at the front of
+    ``sys.path`` and never removes it; without this, every simulation would leave
+    entries behind (pointing to deleted folders).
+    """
+    sys.path[:] = [p for p in sys.path if not str(p).startswith(workdir)]
+    shutil.rmtree(workdir, ignore_errors=True)
+
+
+def _decimal_fraction(x: float) -> Fraction:
+    """The rational a float is written as (``0.1`` -> 1/10), for exact time arithmetic."""
+    return Fraction(repr(float(x)))
+
+
+def _normalize_scheme(scheme: str) -> str:
+    s = _SCHEME_ALIASES.get(str(scheme).strip().lower())
+    if s is None:
+        raise ValueError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
+    return s
+
+
+class _Port:
+    """Preallocated exchange buffers of one FMU (built once, used every step)."""
+
+    __slots__ = ("index", "instance", "real_in_src", "real_in_buf", "real_in_vr", "real_in_n", "real_in_ptr",
+                 "transform", "disc_in", "real_out_vr", "real_out_n", "real_out_ptr", "disc_out",
+                 "set_args", "get_args", "comp")
+
+
+class Simulation:
+    """A co-simulation of an SSP system, set up once and stepped incrementally.
+
+    Parameters
+    ----------
+    ssp : str or os.PathLike
+        ``.ssp`` archive, unpacked SSP folder, or ``.ssd`` file.
+    step_size : float, optional
+        Communication step h [s]. Default: the SSD's ``org.stewart-cosim``
+        annotation, else its OSP/OMSimulator step annotation, else 0.5 ms.
+    scheme : {"gauss-seidel", "jacobi"}, optional
+        Coupling scheme. Default: the SSD annotation, else Gauss-Seidel.
+    order : sequence of str, optional
+        Explicit Gauss-Seidel stepping order (every component once). Default: the
+        SSD annotation, else derived from the connection graph
+        (:func:`cosim.coupling.stepping_order`).
+    start_time : float, optional
+        t_0 [s]. Default: the SSD's ``DefaultExperiment/@startTime``, else 0.
+    stop_time : float, optional
+        End time of :meth:`run`; if given, also passed to ``fmi2SetupExperiment``
+        as the stop time. Default: the SSD's ``DefaultExperiment/@stopTime`` (for
+        :meth:`run` only), else 1 s.
+    parameter_set : str, path, dict, ParameterSet or sequence, optional
+        Run-time parameter set(s), applied after the SSD's own bindings: a set
+        name (an ``.ssv`` of the package with that ``ParameterSet/@name``), an
+        ``.ssv`` path, or ``{"component.variable": value}``.
+    start_values : dict, optional
+        ``{"component.variable": value}`` applied last; values are converted to
+        the variable's type (strings are parsed, as from ``--set comp.var=value``).
+    output : sequence of str, optional
+        Variables the built-in in-memory recorder records (default: all outputs).
+    recorders : sequence of Observer, optional
+        Further observers (:class:`~cosim.recording.CSVRecorder`, ...).
+    record : bool, optional
+        Keep the built-in in-memory recorder (:attr:`result`). Default True.
+    decimation : int, optional
+        The in-memory recorder keeps every ``decimation``-th point. Default 1.
+    strict : bool, optional
+        Refuse unconnected inputs that have no value set, and SSD binding names
+        that match no variable (which SSP says to ignore). Default False: both
+        are reported in :attr:`warnings`.
+    ssd_name : str, optional
+        Which SSD of the package (default ``SystemStructure.ssd``).
+    progress : bool, optional
+        Show a tqdm progress bar on long runs.
+    log_capacity : int, optional
+        Log lines kept per FMU for error messages.
+
+    Attributes
+    ----------
+    structure : SystemStructure
+        The SSD as read.
+    order : list of str
+        The stepping order (the calling order for Jacobi).
+    init_order : list of str
+        The order of the initial exchange (data flow, sources first).
+    links : list of Link
+        The checked connections, oriented source -> target.
+    unconnected_inputs : list of str
+        Every FMU input no connection feeds (``"component.variable"``); each
+        keeps its start value (or the value set for it).
+    warnings : list of str
+        Unconnected inputs without a set value, ignored SSD binding names.
+
+    Examples
+    --------
+    >>> with Simulation("build/stewart.ssp", parameter_set="passive") as sim:   # doctest: +SKIP
+    ...     sim.step_until(1.0)
+    ...     res = sim.result
+    >>> res["time"][-1], res.dtype.names[:2]                                   # doctest: +SKIP
+    (1.0, ('time', 'plant.payload.pose[1]'))
+    """
+
+    def __init__(self, ssp: Union[str, os.PathLike], *, step_size: Optional[float] = None,
+                 scheme: Optional[str] = None, order: Optional[Sequence[str]] = None,
+                 start_time: Optional[float] = None, stop_time: Optional[float] = None,
+                 parameter_set=None, start_values: Optional[Mapping[str, Any]] = None,
+                 output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
+                 record: bool = True, decimation: int = 1, strict: bool = False,
+                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500):
+        self.package = SSPPackage(ssp)
+        self.structure: SystemStructure = read_ssd(self.package, ssd_name)
+        settings = self.structure.settings
+        de = self.structure.default_experiment
+        self.step_size = float(step_size if step_size is not None else (settings.step_size or DEFAULT_STEP_SIZE))
+        if not (self.step_size > 0 and math.isfinite(self.step_size)):
+            raise ValueError(f"step_size must be a positive number of seconds, not {self.step_size!r}")
+        self.scheme = _normalize_scheme(scheme or settings.scheme or "gauss-seidel")
+        self.start_time = float(start_time if start_time is not None else
+                                (de.start_time if de is not None and de.start_time is not None else 0.0))
+        self.stop_time = (float(stop_time) if stop_time is not None else
+                          (de.stop_time if de is not None else None))
+        # only a stop time the caller gave is promised to the FMUs (fmi2SetupExperiment): a
+        # Simulation may be stepped past the SSD's DefaultExperiment
+        self._fmu_stop_time = float(stop_time) if stop_time is not None else None
+        self.strict = strict
+        self.progress = progress
+        self._log_capacity = log_capacity
+        t0, h = _decimal_fraction(self.start_time), _decimal_fraction(self.step_size)
+        self._den = math.lcm(t0.denominator, h.denominator)
+        self._a = t0.numerator * (self._den // t0.denominator)
+        self._b = h.numerator * (self._den // h.denominator)
+        self._k = 0
+        self._state = "created"
+        self._instances: List[FMUInstance] = []
+        self._workdir = tempfile.mkdtemp(prefix="cosim-")
+        self._finalizer = weakref.finalize(self, _remove_workdir, self._workdir)
+        try:
+            self._setup(order, settings, parameter_set, start_values)
+        except BaseException:
+            self._finalizer()
+            raise
+        self._memory = MemoryRecorder(output, decimation) if record else None
+        self._observers: List[Observer] = ([self._memory] if self._memory is not None else []) + list(recorders)
+        try:
+            self._build_layout()  # checks the recorded names now, before anything is instantiated
+        except BaseException:
+            self._finalizer()
+            raise
+
+    # ------------------------------------------------------------------ set-up
+    def _setup(self, order, settings, parameter_set, start_values) -> None:
+        system = self.structure.system
+        if not system.components:
+            raise SSPError("the system has no components", file=self.structure.origin)
+        self.component_names = [c.name for c in system.components]
+        self.model_descriptions: Dict[str, Any] = {}
+        self._unzipdirs: Dict[str, str] = {}
+        from fmpy import extract, read_model_description
+
+        for comp in system.components:
+            if comp.type != FMU_MIME_TYPE:
+                raise SSPError(f"component {comp.name!r} has type {comp.type!r}; only FMUs ({FMU_MIME_TYPE}) "
+                               "are supported", file=self.structure.origin, element="ssd:Component")
+            if comp.source not in self._unzipdirs:
+                fmu_path = self.package.local_path(comp.source, Path(self._workdir, "package"))
+                unzipdir = Path(self._workdir, "fmu", f"{len(self._unzipdirs)}_{Path(comp.source).stem}")
+                try:
+                    extract(str(fmu_path), str(unzipdir))
+                except Exception as e:
+                    raise SSPError(f"component {comp.name!r}: {comp.source} is not a readable FMU: {e}",
+                                   file=self.structure.origin) from e
+                self._unzipdirs[comp.source] = str(unzipdir)
+            try:
+                md = read_model_description(self._unzipdirs[comp.source], validate=False)
+            except Exception as e:
+                raise CosimError(f"component {comp.name!r}: cannot read the model description of "
+                                 f"{comp.source}: {e}") from e
+            if md.fmiVersion != "2.0" or md.coSimulation is None:
+                raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
+                                 f"{'without' if md.coSimulation is None else 'with'} co-simulation; "
+                                 "this master runs FMI 2.0 co-simulation FMUs")
+            self.model_descriptions[comp.name] = md
+
+        self.links, problems = resolve_connections(self.structure, self.model_descriptions)
+        if problems:
+            raise ConnectionCheckError(problems)
+
+        sets = load_parameter_sets(parameter_set, self.package)
+        self._parameter_set_spec = parameter_set
+        self._start_values = dict(start_values or {})
+        self._resolve_values(sets)
+
+        self.unconnected_inputs = unconnected_inputs(self.model_descriptions, self.links, self.component_names)
+        self._check_unconnected()
+
+        explicit = list(order) if order is not None else settings.order
+        if explicit is not None:
+            self._check_order(explicit)
+            self.order = list(explicit)
+        else:
+            self.order = stepping_order(self.component_names, self.links)
+        self.init_order = dataflow_order(self.component_names, self.links)
+
+    def _resolve_values(self, sets) -> None:
+        assignments = (binding_assignments(self.structure)
+                       + assignments_from_sets(sets, self.component_names)
+                       + assignments_from_mapping(self._start_values, self.component_names))
+        self._values, self._binding_warnings = resolve_values(self.structure, self.model_descriptions, assignments,
+                                                              strict=self.strict)
+
+    def _check_unconnected(self) -> None:
+        fed = {l.target for l in self.links}
+        loose = []
+        for comp in self.component_names:
+            for v in self.model_descriptions[comp].modelVariables:
+                if v.causality == "input" and Endpoint(comp, v.name) not in fed and (comp, v.name) not in self._values:
+                    loose.append((f"{comp}.{v.name}", v.start))
+        self.warnings = list(self._binding_warnings) + [
+            f"input {n} is not connected and no value is set for it; it keeps its start value {s}"
+            for n, s in loose]
+        for n, s in loose:
+            _log.info("input %s is not connected; it keeps its start value %s", n, s)
+        if self.strict and loose:
+            raise ConnectionCheckError([
+                f"input {n} is not connected and no value is set for it (start value {s}); connect it, or set "
+                f"it deliberately with start_values={{{n!r}: ...}} or a parameter binding" for n, s in loose])
+
+    def _check_order(self, order: Sequence[str]) -> None:
+        names = set(self.component_names)
+        unknown = [n for n in order if n not in names]
+        missing = [n for n in self.component_names if n not in order]
+        dupes = sorted({n for n in order if list(order).count(n) > 1})
+        if unknown or missing or dupes:
+            parts = []
+            if unknown:
+                parts.append("unknown components " + ", ".join(
+                    f"{n!r}" + (f" (did you mean {close_matches(n, names)[0]!r}?)" if close_matches(n, names) else "")
+                    for n in unknown))
+            if missing:
+                parts.append(f"missing {missing}")
+            if dupes:
+                parts.append(f"repeated {dupes}")
+            raise ValueError("the stepping order must name every component exactly once: " + "; ".join(parts))
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def step_index(self) -> int:
+        """Index k of the current communication point t_k."""
+        return self._k
+
+    @property
+    def time(self) -> float:
+        """Current simulated time t_k = t_0 + k h [s] (exact, rounded once)."""
+        return self.time_of(self._k)
+
+    def time_of(self, k: int) -> float:
+        """t_k for a step index k [s]."""
+        return (self._a + k * self._b) / self._den
+
+    @property
+    def result(self) -> Optional[np.ndarray]:
+        """What the built-in in-memory recorder holds (structured array), or None if ``record=False``."""
+        return self._memory.result() if self._memory is not None else None
+
+    @property
+    def layout(self) -> BusLayout:
+        """The bus layout (available after :meth:`initialize`)."""
+        return self._layout
+
+    @property
+    def state(self) -> str:
+        """``created``, ``initialized``, ``failed`` or ``closed``."""
+        return self._state
+
+    def add_observer(self, observer: Observer) -> None:
+        """Attach an observer; after initialization it may only record what is on the bus."""
+        self._observers.append(observer)
+        if self._state == "initialized":
+            observer.attach(self._layout)
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (f"Simulation({str(self.package.path)!r}, scheme={self.scheme!r}, step_size={self.step_size!r}, "
+                f"order={self.order}, t={self.time!r}, state={self._state!r})")
+
+    # ------------------------------------------------------------------ bus layout and ports
+    def _variable(self, comp: str, name: str):
+        return next((v for v in self.model_descriptions[comp].modelVariables if v.name == name), None)
+
+    def _requested(self) -> List[str]:
+        names: List[str] = []
+        for o in self._observers:
+            names += list(o.requested_variables())
+        return names
+
+    def _build_layout(self) -> None:
+        layout = BusLayout()
+        self._fetch_real: Dict[str, List[Any]] = {c: [] for c in self.component_names}
+        self._fetch_disc: Dict[str, Dict[str, List[Any]]] = {c: {"Integer": [], "Boolean": []}
+                                                             for c in self.component_names}
+        extra: Dict[str, List[Any]] = {c: [] for c in self.component_names}
+        system_connectors = {c.name: c for c in self.structure.system.connectors}
+        for name in self._requested():
+            comp = next((c for c in sorted(self.component_names, key=len, reverse=True)
+                         if name.startswith(c + ".")), None)
+            if comp is None:
+                if name in system_connectors:
+                    continue
+                raise UnknownVariableError(name, close_matches(name, self._all_names()))
+            v = self._variable(comp, name[len(comp) + 1:])
+            if v is None:
+                raise UnknownVariableError(name, close_matches(name, self._all_names()),
+                                           reason=f"component {comp!r} has no variable {name[len(comp) + 1:]!r}.")
+            if v.type == "String":
+                raise UnknownVariableError(name, reason=f"{name} is a String; only numbers can be recorded.")
+            if v.causality != "output" and v not in extra[comp]:
+                extra[comp].append(v)
+        for comp in self.component_names:
+            md = self.model_descriptions[comp]
+            chosen = [v for v in md.modelVariables if v.causality == "output" and v.type != "String"]
+            chosen += [v for v in extra[comp] if v not in chosen]
+            for t in ("Real", "Integer", "Boolean"):
+                for v in chosen:
+                    vt = "Integer" if v.type == "Enumeration" else v.type
+                    if vt != t:
+                        continue
+                    layout.add(f"{comp}.{v.name}", vt, variable_unit(v))
+                    (self._fetch_real[comp] if t == "Real" else self._fetch_disc[comp][t]).append(v)
+                    if v.causality == "output":
+                        layout.default.append(f"{comp}.{v.name}")
+        self._system_slots: Dict[str, int] = {}
+        for c in self.structure.system.connectors:
+            if c.kind == "input":
+                self._system_slots[c.name] = layout.add(c.name, c.type or "Real", c.unit)
+        for l in self.links:
+            if l.target.component is None:
+                layout.aliases[l.target.name] = layout.index(str(l.source))
+        self._layout = layout
+
+    def _all_names(self) -> List[str]:
+        names = [f"{c}.{v.name}" for c in self.component_names for v in self.model_descriptions[c].modelVariables]
+        return names + [c.name for c in self.structure.system.connectors]
+
+    def _build_ports(self) -> None:
+        layout = self._layout
+        self._bus = np.zeros(len(layout), dtype=np.float64)
+        self._ports: Dict[str, _Port] = {}
+        links_to: Dict[str, List[Link]] = {c: [] for c in self.component_names}
+        for l in self.links:
+            if l.target.component is not None:
+                links_to[l.target.component].append(l)
+        for i, inst in enumerate(self._instances):
+            comp = inst.name
+            p = _Port()
+            p.index, p.instance, p.comp = i, inst, inst.component
+            # inputs (Real)
+            # inputs sorted by their source slot: the value-reference array may be in any order,
+            # and sources that come out consecutive are passed to fmi2SetReal straight from the bus
+            real = sorted((l for l in links_to[comp] if l.type == "Real"), key=lambda l: layout.index(str(l.source)))
+            p.real_in_n = len(real)
+            if real:
+                src = np.array([layout.index(str(l.source)) for l in real], dtype=np.intp)
+                p.real_in_vr = vr_array([inst.variables[l.target.name].valueReference for l in real])
+                identity = all(l.is_identity for l in real)
+                p.transform = None if identity else (np.array([l.factor for l in real]),
+                                                     np.array([l.offset for l in real]))
+                if identity and np.array_equal(src, np.arange(src[0], src[0] + len(src))):
+                    p.real_in_src = p.real_in_buf = None  # zero copy
+                    p.real_in_ptr = double_pointer(self._bus, int(src[0]))
+                else:
+                    p.real_in_src = src
+                    p.real_in_buf = np.zeros(len(real))
+                    p.real_in_ptr = double_pointer(p.real_in_buf)
+                p.set_args = (inst.component, p.real_in_vr, len(real), p.real_in_ptr)
+            else:
+                p.real_in_src = p.real_in_buf = p.real_in_vr = p.real_in_ptr = p.set_args = p.transform = None
+            # inputs (Integer, Boolean)
+            disc_in = []
+            for t in ("Integer", "Boolean"):
+                ls = [l for l in links_to[comp] if ("Integer" if l.type == "Enumeration" else l.type) == t]
+                if ls:
+                    ibuf = np.zeros(len(ls), dtype=np.int32)
+                    disc_in.append((t, np.array([layout.index(str(l.source)) for l in ls], dtype=np.intp),
+                                    np.zeros(len(ls)), ibuf,
+                                    (inst.component, vr_array([inst.variables[l.target.name].valueReference
+                                                               for l in ls]), len(ls), int_pointer(ibuf))))
+            p.disc_in = disc_in or None
+            # outputs (Real): one fmi2GetReal into the bus slice
+            fr = self._fetch_real[comp]
+            p.real_out_n = len(fr)
+            if fr:
+                offset = layout.index(f"{comp}.{fr[0].name}")
+                p.real_out_vr = vr_array([v.valueReference for v in fr])
+                p.real_out_ptr = double_pointer(self._bus, offset)
+                p.get_args = (inst.component, p.real_out_vr, len(fr), p.real_out_ptr)
+            else:
+                p.real_out_vr = p.real_out_ptr = p.get_args = None
+            disc_out = []
+            for t in ("Integer", "Boolean"):
+                vs = self._fetch_disc[comp][t]
+                if vs:
+                    offset = layout.index(f"{comp}.{vs[0].name}")
+                    ibuf = np.zeros(len(vs), dtype=np.int32)
+                    disc_out.append((t, ibuf, self._bus[offset:offset + len(vs)],
+                                     (inst.component, vr_array([v.valueReference for v in vs]), len(vs),
+                                      int_pointer(ibuf))))
+            p.disc_out = disc_out or None
+            self._ports[comp] = p
+        by_name = {p.instance.name: p for p in self._ports.values()}
+        self._step_ports = [by_name[c] for c in self.order]
+        self._init_ports = [by_name[c] for c in self.init_order]
+
+    # ------------------------------------------------------------------ exchange helpers (slow path)
+    def _push(self, p: _Port, k: int) -> None:
+        """Gather a component's connected inputs from the bus and set them."""
+        bus = self._bus
+        if p.real_in_n:
+            if p.real_in_src is not None:
+                bus.take(p.real_in_src, out=p.real_in_buf, mode="clip")
+            if p.transform is not None:
+                np.multiply(p.real_in_buf, p.transform[0], out=p.real_in_buf)
+                np.add(p.real_in_buf, p.transform[1], out=p.real_in_buf)
+            status = p.instance.functions["fmi2SetReal"](*p.set_args)
+            if status > 1:
+                raise _Failed(p.index, "fmi2SetReal", status, k)
+        if p.disc_in is not None:
+            self._push_discrete(p, k)
+
+    def _push_discrete(self, p: _Port, k: int) -> None:
+        for t, src, fbuf, ibuf, args in p.disc_in:
+            self._bus.take(src, out=fbuf, mode="clip")
+            if t == "Boolean":
+                np.not_equal(fbuf, 0.0, out=fbuf)
+            np.copyto(ibuf, fbuf, casting="unsafe")
+            status = p.instance.functions[f"fmi2Set{t}"](*args)
+            if status > 1:
+                raise _Failed(p.index, f"fmi2Set{t}", status, k)
+
+    def _fetch(self, p: _Port, k: int) -> None:
+        """Read a component's outputs (and recorded variables) into the bus."""
+        if p.get_args is not None:
+            status = p.instance.functions["fmi2GetReal"](*p.get_args)
+            if status > 1:
+                raise _Failed(p.index, "fmi2GetReal", status, k)
+        if p.disc_out is not None:
+            self._fetch_discrete(p, k)
+
+    def _fetch_discrete(self, p: _Port, k: int) -> None:
+        for t, ibuf, view, args in p.disc_out:
+            status = p.instance.functions[f"fmi2Get{t}"](*args)
+            if status > 1:
+                raise _Failed(p.index, f"fmi2Get{t}", status, k)
+            np.copyto(view, ibuf)
+
+    # ------------------------------------------------------------------ initialization
+    def initialize(self) -> None:
+        """Instantiate, set values, initialize with the initial exchange, record t_0.
+
+        Called by :meth:`advance` / :meth:`step_until` on first use.
+
+        Raises
+        ------
+        FMICallError
+            If an FMU refuses a call (e.g. a parameter out of range in
+            ``fmi2ExitInitializationMode``); every instance is then ended legally.
+        """
+        if self._state == "initialized":
+            return
+        if self._state in ("failed", "closed"):
+            raise CosimError(f"the simulation is {self._state}; call reset() or create a new Simulation")
+        self._initialize(reuse=False)
+
+    def _initialize(self, reuse: bool) -> None:
+        t0 = self.start_time
+        self._k = 0
+        try:
+            if not reuse:
+                self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
+                                               self._unzipdirs[c.source], self._log_capacity)
+                                   for c in self.structure.system.components]
+                self._build_layout()
+                for inst in self._instances:
+                    inst.instantiate()
+                self._build_ports()
+                for o in self._observers:
+                    o.attach(self._layout)
+            else:
+                self._bus[:] = 0.0
+            self._apply_values()
+            for inst in self._instances:
+                inst.setup_experiment(t0, self._fmu_stop_time)
+            for inst in self._instances:
+                inst.enter_initialization_mode(t0)
+            self._initial_exchange()
+            for inst in self._instances:
+                inst.exit_initialization_mode(t0)
+            for p in self._init_ports:
+                self._fetch(p, 0)
+        except _Failed as f:
+            inst = self._instances[f.index]
+            inst.mark_failed(f.status)
+            self._raise_failure(FMICallError(inst.name, f.function, f.status, t0, inst.log_lines(), step_index=0))
+        except FMICallError as e:
+            self._raise_failure(e)
+        except BaseException:
+            self._abort()
+            raise
+        self._state = "initialized"
+        for o in self._observers:
+            o.simulation_initialized(0, self.time_of(0), self._bus)
+        self._step_hooks = [o.step_complete for o in self._observers
+                            if type(o).step_complete is not Observer.step_complete]
+
+    def _apply_values(self) -> None:
+        per_comp: Dict[str, List[Tuple[Any, Any]]] = {c: [] for c in self.component_names}
+        for (comp, _), rv in self._values.items():
+            if comp is not None:
+                per_comp[comp].append((rv.variable, rv.value))
+        for inst in self._instances:
+            if per_comp[inst.name]:
+                inst.set_values(per_comp[inst.name])
+        # system input connectors: the value set for them, else the start value of what they feed
+        for name, slot in self._system_slots.items():
+            rv = self._values.get((None, name))
+            if rv is not None:
+                self._bus[slot] = float(rv.value)
+                continue
+            value = 0.0
+            for l in self.links:
+                if l.source.component is None and l.source.name == name and l.target.component is not None:
+                    v = self._variable(l.target.component, l.target.name)
+                    if v is not None and v.start is not None:
+                        value = float(convert_value(v.start, v.type))
+                        break
+            self._bus[slot] = value
+
+    def _initial_exchange(self) -> None:
+        for p in self._init_ports:
+            self._fetch(p, 0)
+        max_passes = len(self._init_ports) + 1
+        for _ in range(max_passes):
+            before = self._bus.copy()
+            for p in self._init_ports:
+                self._push(p, 0)
+                self._fetch(p, 0)
+            if np.array_equal(before, self._bus, equal_nan=True):
+                return
+        _log.warning("initial values did not settle after %d exchanges (an algebraic loop in initialization "
+                     "mode?); continuing with the last values", max_passes)
+
+    # ------------------------------------------------------------------ stepping
+    def _loop_gauss_seidel(self, k0: int, k1: int) -> None:
+        bus, ports, hooks = self._bus, self._step_ports, self._step_hooks
+        take, mul, add = bus.take, np.multiply, np.add
+        a, b, den, h = self._a, self._b, self._den, self.step_size
+        entries = [(p, p.real_in_src, p.real_in_buf, p.set_args, p.transform, p.disc_in,
+                    p.instance.functions["fmi2SetReal"], p.instance.functions["fmi2DoStep"], p.comp,
+                    p.instance.functions["fmi2GetReal"], p.get_args, p.disc_out) for p in ports]
+        for k in range(k0, k1):
+            t = (a + k * b) / den
+            for p, src, buf, set_args, tr, disc_in, set_real, do_step, comp, get_real, get_args, disc_out in entries:
+                if set_args is not None:
+                    if src is not None:
+                        take(src, out=buf, mode="clip")
+                        if tr is not None:
+                            mul(buf, tr[0], out=buf)
+                            add(buf, tr[1], out=buf)
+                    s = set_real(*set_args)
+                    if s > 1:
+                        raise _Failed(p.index, "fmi2SetReal", s, k)
+                if disc_in is not None:
+                    self._push_discrete(p, k)
+                s = do_step(comp, t, h, 1)
+                if s > 1:
+                    raise _Failed(p.index, "fmi2DoStep", s, k)
+                if get_args is not None:
+                    s = get_real(*get_args)
+                    if s > 1:
+                        raise _Failed(p.index, "fmi2GetReal", s, k + 1)
+                if disc_out is not None:
+                    self._fetch_discrete(p, k + 1)
+            self._k = k1_ = k + 1
+            t1 = (a + k1_ * b) / den
+            for hook in hooks:
+                hook(k1_, t1, bus)
+
+    def _loop_jacobi(self, k0: int, k1: int) -> None:
+        bus, ports, hooks = self._bus, self._step_ports, self._step_hooks
+        take, mul, add = bus.take, np.multiply, np.add
+        a, b, den, h = self._a, self._b, self._den, self.step_size
+        inputs = [(p, p.real_in_src, p.real_in_buf, p.set_args, p.transform, p.disc_in,
+                   p.instance.functions["fmi2SetReal"]) for p in ports]
+        steps = [(p, p.instance.functions["fmi2DoStep"], p.comp) for p in ports]
+        outputs = [(p, p.instance.functions["fmi2GetReal"], p.get_args, p.disc_out) for p in ports]
+        for k in range(k0, k1):
+            t = (a + k * b) / den
+            for p, src, buf, set_args, tr, disc_in, set_real in inputs:
+                if set_args is not None:
+                    if src is not None:
+                        take(src, out=buf, mode="clip")
+                        if tr is not None:
+                            mul(buf, tr[0], out=buf)
+                            add(buf, tr[1], out=buf)
+                    s = set_real(*set_args)
+                    if s > 1:
+                        raise _Failed(p.index, "fmi2SetReal", s, k)
+                if disc_in is not None:
+                    self._push_discrete(p, k)
+            for p, do_step, comp in steps:
+                s = do_step(comp, t, h, 1)
+                if s > 1:
+                    raise _Failed(p.index, "fmi2DoStep", s, k)
+            for p, get_real, get_args, disc_out in outputs:
+                if get_args is not None:
+                    s = get_real(*get_args)
+                    if s > 1:
+                        raise _Failed(p.index, "fmi2GetReal", s, k + 1)
+                if disc_out is not None:
+                    self._fetch_discrete(p, k + 1)
+            self._k = k1_ = k + 1
+            t1 = (a + k1_ * b) / den
+            for hook in hooks:
+                hook(k1_, t1, bus)
+
+    def advance(self, n_steps: int, progress: Optional[bool] = None) -> float:
+        """Take ``n_steps`` communication steps; returns the new time t_k [s].
+
+        Parameters
+        ----------
+        n_steps : int
+            Number of steps (0 is allowed).
+        progress : bool, optional
+            Show a progress bar (default: the constructor's ``progress``).
+
+        Raises
+        ------
+        FMICallError
+            An FMU call failed; ``.result`` holds what was recorded up to the last
+            complete step, file recorders are flushed and closed, and every
+            instance is ended legally.
+        """
+        n_steps = int(n_steps)
+        if n_steps < 0:
+            raise ValueError("n_steps must be >= 0")
+        self.initialize()
+        install_log_dispatcher()
+        for o in self._observers:
+            o.reserve(n_steps)
+        loop = self._loop_gauss_seidel if self.scheme == "gauss-seidel" else self._loop_jacobi
+        k0, k1 = self._k, self._k + n_steps
+        show = self.progress if progress is None else progress
+        try:
+            if show and n_steps > 0:
+                from tqdm.auto import tqdm
+
+                chunk = max(1, min(2000, n_steps // 100 or 1))
+                with tqdm(total=n_steps, unit="step", desc=f"t={self.time:.4g} s", leave=False) as bar:
+                    for c0 in range(k0, k1, chunk):
+                        c1 = min(c0 + chunk, k1)
+                        loop(c0, c1)
+                        bar.update(c1 - c0)
+                        bar.set_description(f"t={self.time:.4g} s", refresh=False)
+            else:
+                loop(k0, k1)
+        except _Failed as f:
+            inst = self._instances[f.index]
+            inst.mark_failed(f.status)
+            self._raise_failure(FMICallError(inst.name, f.function, f.status, self.time_of(f.k), inst.log_lines(),
+                                             step_index=f.k))
+        except BaseException:
+            self._abort()
+            raise
+        for o in self._observers:
+            o.flush()
+        return self.time
+
+    def steps_until(self, time: float) -> int:
+        """Number of steps from t_k to the first communication point at or after ``time``.
+
+        A ``time`` within 1e-9 steps of a communication point counts as that point.
+        """
+        target = (_decimal_fraction(time) * self._den - self._a) / self._b  # k of `time`, exact
+        k_target = math.ceil(target - Fraction(1, 10 ** 9))
+        return max(0, k_target - self._k)
+
+    def step_until(self, time: float, progress: Optional[bool] = None) -> float:
+        """Step to the first communication point at or after ``time``; returns it [s].
+
+        If ``time`` is not on the grid t_0 + k h the run ends at the next grid point.
+        """
+        n = self.steps_until(time)
+        target = self.time_of(self._k + n)
+        if not math.isclose(target, time, rel_tol=1e-12, abs_tol=1e-12 * self.step_size):
+            _log.info("t = %r is not a communication point; stepping to t = %r", time, target)
+        return self.advance(n, progress)
+
+    def run(self, stop_time: Optional[float] = None, progress: Optional[bool] = None) -> Optional[np.ndarray]:
+        """Step to ``stop_time`` (default: the constructor's or the SSD's, else 1 s); return :attr:`result`."""
+        stop = stop_time if stop_time is not None else (self.stop_time if self.stop_time is not None else 1.0)
+        self.step_until(stop, progress)
+        return self.result
+
+    # ------------------------------------------------------------------ values at run time
+    def _resolve_name(self, name: str) -> Tuple[Optional[str], str]:
+        comp = next((c for c in sorted(self.component_names, key=len, reverse=True) if name.startswith(c + ".")),
+                    None)
+        if comp is None:
+            if any(c.name == name for c in self.structure.system.connectors):
+                return None, name
+            raise UnknownVariableError(name, close_matches(name, self._all_names()))
+        var = name[len(comp) + 1:]
+        if self._variable(comp, var) is None:
+            raise UnknownVariableError(name, close_matches(name, self._all_names()),
+                                       reason=f"component {comp!r} has no variable {var!r}.")
+        return comp, var
+
+    def get_value(self, name: str) -> Any:
+        """Current value of ``"component.variable"`` (or a system connector)."""
+        self.initialize()
+        if name in self._layout:
+            i = self._layout.index(name)
+            x = self._bus[i]
+            t = self._layout.types[i]
+            return bool(x) if t == "Boolean" else int(x) if t == "Integer" else float(x)
+        comp, var = self._resolve_name(name)
+        inst = self._instances[self.component_names.index(comp)]
+        return inst.get_values([inst.variables[var]], time=self.time)[0]
+
+    def set_value(self, name: str, value: Any) -> None:
+        """Set an unconnected input, a tunable parameter or a system input between steps.
+
+        The value is converted to the variable's type and takes effect in the next step.
+
+        Raises
+        ------
+        ParameterBindingError
+            If the variable is connected (the connection would overwrite it) or may
+            not be changed in step mode.
+        """
+        self.initialize()
+        comp, var = self._resolve_name(name)
+        if comp is None:
+            slot = self._system_slots.get(var)
+            if slot is None:
+                raise ParameterBindingError(f"system connector {var!r} is not an input", variable=var)
+            self._bus[slot] = float(convert_value(value, self._layout.types[slot]))
+            return
+        v = self._variable(comp, var)
+        if Endpoint(comp, var) in {l.target for l in self.links}:
+            raise ParameterBindingError(f"{name} is connected; its source overwrites it every step",
+                                        component=comp, variable=var)
+        if not (v.causality == "input" or v.variability == "tunable"):
+            raise ParameterBindingError(f"{name} (causality={v.causality}, variability={v.variability}) cannot be "
+                                        "changed after initialization; only inputs and tunable parameters can "
+                                        "(use reset(start_values=...) for the others)", component=comp, variable=var)
+        try:
+            converted = convert_value(value, v.type)
+        except ValueError as e:
+            raise ParameterBindingError(f"{name} is {v.type}: {e}", component=comp, variable=var) from None
+        inst = self._instances[self.component_names.index(comp)]
+        try:
+            inst.set_values([(v, converted)], time=self.time)
+        except FMICallError as e:
+            self._raise_failure(e)
+
+    # ------------------------------------------------------------------ reset, failure, close
+    def reset(self, start_values: Optional[Mapping[str, Any]] = None, parameter_set=None) -> None:
+        """Go back to t_0 and initialize again, keeping the extracted FMUs.
+
+        Uses ``fmi2Reset`` when every instance allows it, else re-instantiates.
+        The in-memory recorder is cleared; file recorders are closed (attach new
+        ones for the next run).
+
+        Parameters
+        ----------
+        start_values : dict, optional
+            Updates the start values given to the constructor.
+        parameter_set : optional
+            Replaces the run-time parameter set(s).
+        """
+        if self._state == "closed":
+            raise CosimError("the simulation is closed")
+        if start_values:
+            self._start_values.update(start_values)
+        if parameter_set is not None:
+            self._parameter_set_spec = parameter_set
+        self._resolve_values(load_parameter_sets(self._parameter_set_spec, self.package))
+        self._check_unconnected()
+        for o in self._observers:
+            o.simulation_reset()
+        if self._state == "created":
+            return
+        reusable = self._state == "initialized" and all(i.state == STEPPING or i.state == "terminated"
+                                                       for i in self._instances)
+        if reusable:
+            try:
+                for inst in self._instances:
+                    inst.reset()
+            except FMICallError:
+                reusable = False
+        if not reusable:
+            self._shutdown_instances()
+            self._instances = []
+            self._state = "created"
+            self._initialize(reuse=False)
+        else:
+            self._initialize(reuse=True)
+
+    def _raise_failure(self, error: FMICallError):
+        self._abort()
+        error.result = self.result
+        raise error
+
+    def _abort(self) -> None:
+        """End the run after an error: close observers (flushing files), end every instance legally."""
+        for o in self._observers:
+            try:
+                o.close()
+            except Exception as e:  # keep ending the FMUs
+                _log.error("closing observer %r failed: %s", o, e)
+        self._shutdown_instances()
+        self._state = "failed"
+
+    def _shutdown_instances(self) -> None:
+        fatal_sources = {i.unzipdir for i in self._instances if i.state == FATAL}
+        for inst in self._instances:
+            try:
+                inst.shutdown(allow_calls=inst.unzipdir not in fatal_sources)
+            except Exception as e:
+                _log.error("ending instance %s failed: %s", inst.name, e)
+
+    def close(self) -> None:
+        """Terminate and free every instance, close the observers, remove the extracted files."""
+        if self._state == "closed":
+            return
+        try:
+            self._shutdown_instances()
+            for o in self._observers:
+                try:
+                    o.close()
+                except Exception as e:
+                    _log.error("closing observer %r failed: %s", o, e)
+        finally:
+            self._state = "closed"
+            self._finalizer()
+
+
+def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None,
+                 step_size: Optional[float] = None, scheme: Optional[str] = None, parameter_set=None,
+                 start_values: Optional[Mapping[str, Any]] = None, output: Optional[Sequence[str]] = None,
+                 start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
+                 order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
+                 ssd_name: Optional[str] = None) -> np.ndarray:
+    """Simulate an SSP system and return the results (FMPy-style).
+
+    Parameters
+    ----------
+    ssp : str or os.PathLike
+        ``.ssp`` archive, unpacked SSP folder, or ``.ssd`` file.
+    stop_time : float, optional
+        End time [s]. Default: the SSD's ``DefaultExperiment/@stopTime``, else 1 s.
+    step_size : float, optional
+        Communication step [s]; default from the SSD's annotations, else 5e-4 (2 kHz).
+    scheme : {"gauss-seidel", "jacobi"}, optional
+        Default from the SSD's annotation, else Gauss-Seidel.
+    parameter_set : str, path, dict or sequence, optional
+        Run-time parameter set(s) applied after the SSD's bindings (see :class:`Simulation`).
+    start_values : dict, optional
+        ``{"component.variable": value}``, applied last.
+    output : sequence of str, optional
+        Variables to return (default: every output of every component).
+    start_time : float, optional
+        t_0 [s]; default from the SSD, else 0.
+    recorders : sequence of Observer, optional
+        Further observers, e.g. ``[CSVRecorder("out.csv")]``.
+    decimation : int, optional
+        Keep every ``decimation``-th communication point in the returned array.
+    order : sequence of str, optional
+        Explicit Gauss-Seidel order.
+    strict : bool, optional
+        Refuse unconnected inputs without a set value and unmatched SSD parameter names.
+    progress : bool, optional
+        Show a progress bar.
+    ssd_name : str, optional
+        A non-default SSD of the package.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array: ``time`` plus one field per variable
+        (``"component.variable"``), one row per recorded communication point,
+        starting at t_0.
+
+    Raises
+    ------
+    FMICallError
+        An FMU call failed; ``.result`` holds the rows recorded before.
+    ConnectionCheckError
+        The connections are inconsistent (all problems listed).
+    ParameterBindingError
+        A start value or parameter cannot be applied.
+
+    Examples
+    --------
+    >>> import cosim
+    >>> res = cosim.simulate_ssp("build/stewart.ssp", stop_time=1.0,
+    ...                          start_values={"excitation.amplitude": 1e-3})   # doctest: +SKIP
+    >>> res["time"][-1]                                                          # doctest: +SKIP
+    1.0
+    """
+    sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
+                     stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
+                     recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
+                     progress=progress)
+    try:
+        return sim.run()
+    finally:
+        sim.close()

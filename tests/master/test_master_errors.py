@@ -1,0 +1,105 @@
+"""A failing FMU: typed error with context, partial results kept, legal FMI cleanup.
+
+pythonfmu 0.7.0 turns a Python exception in a slave into fmi2Fatal and a
+``do_step`` returning False into fmi2Discard; its log messages reach the master
+only because the master instantiates with ``loggingOn``.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim import CosimError, CSVRecorder, FMICallError, HDF5Recorder, Simulation, simulate_ssp
+
+H = 1e-3
+
+
+def _system(make_ssp, fmus):
+    return make_ssp({"src": fmus["source"], "faulty": fmus["faulty"], "gain": fmus["gain"]},
+                    [("src.y", "faulty.u"), ("faulty.y", "gain.u")])
+
+
+@pytest.mark.fmu
+class TestFatal:
+    def test_error_names_component_function_time_and_log(self, make_ssp, fmus, tmp_path):
+        csv_path = tmp_path / "out.csv"
+        sim = Simulation(_system(make_ssp, fmus), step_size=H, start_values={"faulty.fail_time": 0.01},
+                         recorders=[CSVRecorder(csv_path, chunk_rows=4)])
+        with pytest.raises(FMICallError) as e:
+            sim.step_until(1.0)
+        err = e.value
+        assert (err.component, err.function, err.status, err.status_name) == ("faulty", "fmi2DoStep", 4, "fmi2Fatal")
+        assert err.time == 0.01 and err.step_index == 10
+        assert any("simulated crash at t=0.01" in line for line in err.log)
+        msg = str(err)
+        for part in ("fmi2DoStep", "'faulty'", "fmi2Fatal", "t = 0.01", "simulated crash", "What to do"):
+            assert part in msg
+        # partial result: t_0 .. t_10, nothing lost
+        assert err.result["time"][-1] == 0.01 and len(err.result) == 11
+        np.testing.assert_allclose(err.result["time"], np.arange(11) * H, atol=1e-15)
+        # the CSV was flushed and closed with the same rows
+        data = np.genfromtxt(csv_path, delimiter=",", names=True)
+        assert len(data) == 11
+        np.testing.assert_array_equal(data["time"], err.result["time"])
+        assert sim.state == "failed"
+        with pytest.raises(CosimError, match="failed"):
+            sim.advance(1)
+        sim.close()
+
+    def test_fmi_calling_sequence_after_fatal(self, make_ssp, fmus):
+        sim = Simulation(_system(make_ssp, fmus), step_size=H, start_values={"faulty.fail_time": 0.002})
+        with pytest.raises(FMICallError):
+            sim.advance(10)
+        by_name = {i.name: i for i in sim._instances}
+        # after fmi2Fatal no further call to that instance: not even fmi2FreeInstance, which in
+        # pythonfmu 0.7.0 double-releases Python objects (a later segfault in the garbage collector)
+        assert by_name["faulty"].lifecycle[-1] == "fmi2ExitInitializationMode"
+        assert by_name["faulty"].state == "abandoned"
+        # the other FMUs are terminated and freed
+        for other in ("src", "gain"):
+            assert by_name[other].lifecycle[-2:] == ["fmi2Terminate", "fmi2FreeInstance"]
+            assert by_name[other].state == "freed"
+        sim.close()
+
+    def test_failure_in_initialization(self, make_ssp, fmus):
+        with pytest.raises(FMICallError) as e:
+            simulate_ssp(_system(make_ssp, fmus), stop_time=0.01, step_size=H, start_values={"faulty.fail_in_init": True})
+        err = e.value
+        assert err.function == "fmi2ExitInitializationMode" and err.component == "faulty"
+        assert any("fail_in_init=true refused" in line for line in err.log)
+        assert "start values or parameters" in str(err)
+        assert err.result is not None and len(err.result) == 0
+
+    def test_reset_after_failure_reinstantiates(self, make_ssp, fmus, tmp_path):
+        csv_path = tmp_path / "first.csv"
+        with Simulation(_system(make_ssp, fmus), step_size=H, start_values={"faulty.fail_time": 0.002},
+                        recorders=[CSVRecorder(csv_path)]) as sim:
+            with pytest.raises(FMICallError):
+                sim.advance(10)
+            sim.reset(start_values={"faulty.fail_time": 1e9})
+            sim.advance(10)
+            assert sim.time == 0.01 and len(sim.result) == 11
+        # the first run's file is kept, not overwritten by the second run
+        assert len(csv_path.read_text().splitlines()) == 1 + 3
+
+
+@pytest.mark.fmu
+class TestDiscard:
+    def test_discard(self, make_ssp, fmus, tmp_path):
+        h5 = tmp_path / "out.h5"
+        sim = Simulation(_system(make_ssp, fmus), step_size=H, start_values={"faulty.discard_time": 0.005},
+                         recorders=[HDF5Recorder(h5, chunk_rows=2)])
+        with pytest.raises(FMICallError) as e:
+            sim.advance(100)
+        err = e.value
+        assert (err.function, err.status_name, err.time) == ("fmi2DoStep", "fmi2Discard", 0.005)
+        assert any(line.startswith("[ERROR]") and "rejected at t=0.005" in line for line in err.log)
+        assert "discarded the step" in str(err)
+        # after fmi2Discard the standard allows fmi2Terminate, then fmi2FreeInstance
+        faulty = next(i for i in sim._instances if i.name == "faulty")
+        assert faulty.lifecycle[-2:] == ["fmi2Terminate", "fmi2FreeInstance"]
+        import h5py
+
+        with h5py.File(h5) as f:
+            np.testing.assert_array_equal(f["results"]["time"], err.result["time"])
+        sim.close()
