@@ -1,0 +1,121 @@
+"""The analytic discrete closed loop: linearised plant + exact discrete LADRC.
+
+This is the independent prediction the co-simulation is checked against (the
+issue's cross-check): the plant linearised about home and discretised exactly
+with the same holds as the plant FMU (forces on a zero-order hold, the base on the
+fourth-order Taylor hold), closed with the discrete six-channel LADRC of
+:mod:`stewart_ladrc.analysis`, with the loop delay of the master's coupling scheme
+(Gauss-Seidel, plant first: none; Jacobi: one step). It ignores saturation: it is
+the small-signal truth.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from stewart_ladrc.analysis import close_loop, mimo_controller
+from stewart_ladrc.decoupling import decoupling_matrix
+from stewart_ladrc.law import LADRCParams
+from stewart_model import Dynamics, Platform
+from stewart_model.linearize import INPUT_SLICES, DiscreteLinearPlant, linearize
+
+__all__ = ["DiscreteLoop", "discrete_loop", "SCHEME_DELAY"]
+
+#: controller-to-plant delay in samples for each coupling scheme of the master
+SCHEME_DELAY = {"gauss-seidel": 0, "jacobi": 1}
+_CHAIN = ("base_pose", "base_velocity", "base_acceleration", "base_jerk", "base_snap")
+
+
+@dataclass(frozen=True)
+class DiscreteLoop:
+    """``x_{k+1} = A x_k + B w_k``, ``[pose_k; u_k] = C x_k + D w_k``.
+
+    ``w`` are the plant's 36 exogenous inputs (wrench 6, base pose/velocity/
+    acceleration/jerk/snap 30) and, for a controlled loop, the 6 references after
+    them; outputs are the payload pose (6) and, for a controlled loop, the leg
+    forces (6).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    h: float
+    controlled: bool
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(self.A))))
+
+    @property
+    def stable(self) -> bool:
+        return self.spectral_radius < 1.0
+
+    def base_response(self, w, axis: int = 0) -> np.ndarray:
+        """Steady-state response to a base sine ``exp(j w t)`` along ``axis`` (0..5),
+        sampled with its derivatives at every communication point.
+
+        Returns the (n_out, len(w)) complex responses of ``[pose; u]`` at ``t_k``.
+        """
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        nw = self.B.shape[1]
+        out = np.empty((self.C.shape[0], w.size), dtype=complex)
+        eye = np.eye(self.A.shape[0])
+        for k, wk in enumerate(w):
+            d = np.zeros(nw, dtype=complex)
+            for order, name in enumerate(_CHAIN):
+                d[INPUT_SLICES[name].start - 6 + axis] = (1j * wk) ** order
+            z = np.exp(1j * wk * self.h)
+            x = np.linalg.solve(z * eye - self.A, self.B @ d)
+            out[:, k] = self.C @ x + self.D @ d
+        return out
+
+
+def discrete_loop(
+    plant: Platform,
+    controller: Optional[LADRCParams],
+    model: Optional[Platform] = None,
+    mass_scale: float = 1.0,
+    inertia_scale: float = 1.0,
+    scheme: str = "gauss-seidel",
+    h: float = 5e-4,
+) -> DiscreteLoop:
+    """Build the analytic discrete loop.
+
+    Parameters
+    ----------
+    plant : Platform
+        The plant's parameters.
+    controller : LADRCParams or None
+        The controller's tuning; ``None`` for the passive platform.
+    model : Platform, optional
+        The controller's model of the plant for ``B = J_p^-1 H_p`` (default: the plant).
+    mass_scale, inertia_scale : float
+        Factors on the model's payload mass and inertia (Fig. 9).
+    scheme : {"gauss-seidel", "jacobi"}
+        The master's coupling scheme, which fixes the loop delay.
+    h : float
+        Communication step [s].
+    """
+    try:
+        delay = SCHEME_DELAY[scheme]
+    except KeyError:
+        raise ValueError(f"scheme must be one of {', '.join(SCHEME_DELAY)}, not {scheme!r}") from None
+    lin = linearize(Dynamics(plant))
+    W = DiscreteLinearPlant(lin, h).W
+    nx = 12
+    Ap = W[:nx, :nx]
+    Bp = W[:nx, nx:nx + 42]  # [force 6, wrench 6, base 30]
+    Cp = np.hstack([np.eye(6), np.zeros((6, 6))])  # the pose is the state's first half
+    if controller is None:
+        return DiscreteLoop(Ap, Bp[:, 6:], Cp, np.zeros((6, 36)), h, False)
+    B = decoupling_matrix(model or plant, mass_scale, inertia_scale)
+    ctrl = mimo_controller(controller.replace(h=h), B)
+    A, Bcl, C, D = close_loop((Ap, Bp, Cp, np.zeros((6, 42))), ctrl, delay=delay)
+    # close_loop orders the inputs [r, w]; put the exogenous plant inputs first
+    nr = 6
+    Bcl = np.hstack([Bcl[:, nr:], Bcl[:, :nr]])
+    D = np.hstack([D[:, nr:], D[:, :nr]])
+    return DiscreteLoop(A, Bcl, C, D, h, True)
