@@ -21,7 +21,7 @@ from stewart_ladrc.law import LADRCParams
 from stewart_model import Dynamics, Platform
 from stewart_model.linearize import INPUT_SLICES, DiscreteLinearPlant, linearize
 
-__all__ = ["DiscreteLoop", "discrete_loop", "SCHEME_DELAY"]
+__all__ = ["DiscreteLoop", "AnalyticSystem", "discrete_loop", "SCHEME_DELAY"]
 
 #: controller-to-plant delay in samples for each coupling scheme of the master
 SCHEME_DELAY = {"gauss-seidel": 0, "jacobi": 1}
@@ -73,6 +73,55 @@ class DiscreteLoop:
         return out
 
 
+class AnalyticSystem:
+    """The plant linearised and discretised once; loops with any controller built from it.
+
+    Parameters
+    ----------
+    plant : Platform
+    h : float
+        Communication step [s].
+    """
+
+    def __init__(self, plant: Platform, h: float = 5e-4):
+        self.plant = plant
+        self.h = h
+        self.lin = linearize(Dynamics(plant))
+        W = DiscreteLinearPlant(self.lin, h).W
+        self.Ap = W[:12, :12]
+        self.Bp = W[:12, 12:12 + 42]  # [force 6, wrench 6, base 30]
+        self.Cp = np.hstack([np.eye(6), np.zeros((6, 6))])  # the pose is the state's first half
+
+    def loop(self, controller: Optional[LADRCParams], model: Optional[Platform] = None, mass_scale: float = 1.0,
+             inertia_scale: float = 1.0, scheme: str = "gauss-seidel") -> DiscreteLoop:
+        """The discrete loop with this controller (``None``: the passive plant)."""
+        try:
+            delay = SCHEME_DELAY[scheme]
+        except KeyError:
+            raise ValueError(f"scheme must be one of {', '.join(SCHEME_DELAY)}, not {scheme!r}") from None
+        if controller is None:
+            return DiscreteLoop(self.Ap, self.Bp[:, 6:], self.Cp, np.zeros((6, 36)), self.h, False)
+        B = decoupling_matrix(model or self.plant, mass_scale, inertia_scale)
+        ctrl = mimo_controller(controller.replace(h=self.h), B)
+        A, Bcl, C, D = close_loop((self.Ap, self.Bp, self.Cp, np.zeros((6, 42))), ctrl, delay=delay)
+        # close_loop orders the inputs [r, w]; put the exogenous plant inputs first
+        Bcl = np.hstack([Bcl[:, 6:], Bcl[:, :6]])
+        D = np.hstack([D[:, 6:], D[:, :6]])
+        return DiscreteLoop(A, Bcl, C, D, self.h, True)
+
+    def continuous_poles(self, controller: LADRCParams, model: Optional[Platform] = None, mass_scale: float = 1.0,
+                         inertia_scale: float = 1.0) -> np.ndarray:
+        """Poles of the continuous-time loop (the paper's design model, no sampling) [1/s]."""
+        from stewart_ladrc.analysis import mimo_controller_continuous
+
+        B = decoupling_matrix(model or self.plant, mass_scale, inertia_scale)
+        ctrl = mimo_controller_continuous(controller, B)
+        lin = self.lin
+        plant = (lin.A, lin.B[:, :12], lin.C[:6], np.zeros((6, 12)))  # inputs [force, wrench], output pose
+        A, _, _, _ = close_loop(plant, ctrl, delay=0)
+        return np.linalg.eigvals(A)
+
+
 def discrete_loop(
     plant: Platform,
     controller: Optional[LADRCParams],
@@ -82,7 +131,7 @@ def discrete_loop(
     scheme: str = "gauss-seidel",
     h: float = 5e-4,
 ) -> DiscreteLoop:
-    """Build the analytic discrete loop.
+    """Build the analytic discrete loop (see :class:`AnalyticSystem` to build many).
 
     Parameters
     ----------
@@ -99,23 +148,4 @@ def discrete_loop(
     h : float
         Communication step [s].
     """
-    try:
-        delay = SCHEME_DELAY[scheme]
-    except KeyError:
-        raise ValueError(f"scheme must be one of {', '.join(SCHEME_DELAY)}, not {scheme!r}") from None
-    lin = linearize(Dynamics(plant))
-    W = DiscreteLinearPlant(lin, h).W
-    nx = 12
-    Ap = W[:nx, :nx]
-    Bp = W[:nx, nx:nx + 42]  # [force 6, wrench 6, base 30]
-    Cp = np.hstack([np.eye(6), np.zeros((6, 6))])  # the pose is the state's first half
-    if controller is None:
-        return DiscreteLoop(Ap, Bp[:, 6:], Cp, np.zeros((6, 36)), h, False)
-    B = decoupling_matrix(model or plant, mass_scale, inertia_scale)
-    ctrl = mimo_controller(controller.replace(h=h), B)
-    A, Bcl, C, D = close_loop((Ap, Bp, Cp, np.zeros((6, 42))), ctrl, delay=delay)
-    # close_loop orders the inputs [r, w]; put the exogenous plant inputs first
-    nr = 6
-    Bcl = np.hstack([Bcl[:, nr:], Bcl[:, :nr]])
-    D = np.hstack([D[:, nr:], D[:, :nr]])
-    return DiscreteLoop(A, Bcl, C, D, h, True)
+    return AnalyticSystem(plant, h).loop(controller, model, mass_scale, inertia_scale, scheme)
