@@ -37,3 +37,11 @@ def build(fmu_dir):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261214)
+
+
+@pytest.fixture(scope="session")
+def default_ssp(tmp_path_factory):
+    """The default system packed with freshly built FMUs, once per session."""
+    from cosim.system import default_ssp as pack
+
+    return pack(tmp_path_factory.mktemp("system"))

@@ -1,0 +1,724 @@
+"""``stewart-cosim reproduce``: the paper's Figs. 6-9 through the co-simulation, with a report.
+
+Every number comes from co-simulating the FMUs of an SSP system through our
+master (stepped sines, time-domain runs), checked against the analytic discrete
+loop (:mod:`cosim.experiments.analytic`). Independent runs go to Dask workers.
+Written to ``DIR``: ``report.md`` (the claim table, figures, tables),
+``results.json`` (every number), ``fig6.png`` ... ``fig9.png``, ``timing.json``.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import platform as _platform
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..analysis import FRFPoint, _SineJob, measure_sine, parallel_map
+from ..metrics import fit_sine, peak, settling_time
+from .analytic import AnalyticSystem
+from .paper import BASE_X, COMMANDS, FIG6, FIG7, FIG8, FIG8_EDGES, FIG8_FINE_STEP, FIG8_FINE_STOP, FIG9, FORCES, \
+    PAYLOAD_X, TUNINGS, Curve, TimeRun, fig6_frequencies
+
+__all__ = ["reproduce", "Settings"]
+
+log = logging.getLogger(__name__)
+
+U_MAX = 50.0
+
+
+@dataclass
+class Settings:
+    """What a reproduction runs."""
+
+    points: int = 31  #: stepped-sine frequencies per curve, 1-1000 rad/s
+    amplitude: float = 1e-5  #: stepped-sine base amplitude [m] (small: no saturation)
+    cluster: Any = "local"  #: see cosim.analysis.parallel_map; None for serial
+    nonlinear_check: bool = True  #: rerun the closed-loop Figs. 7 and 8 with the nonlinear plant
+    progress: bool = True
+
+
+# --------------------------------------------------------------------------- tasks (run on workers)
+@dataclass(frozen=True)
+class _Task:
+    kind: str  # "sine" or "time"
+    key: Tuple
+    ssp: str
+    parameter_sets: Tuple[str, ...]
+    start_values: Mapping[str, Any]
+    w: float = 0.0
+    amplitude: float = 0.0
+    stop_time: float = 0.0
+    output: Tuple[str, ...] = ()
+    step_size: Optional[float] = None
+
+
+def _run(task: _Task):
+    t0 = time.perf_counter()
+    if task.kind == "sine":
+        job = _SineJob(task.ssp, BASE_X, PAYLOAD_X, "excitation", task.amplitude, 1, list(task.parameter_sets),
+                       dict(task.start_values), None, None, 2, 2e-5, 60.0)
+        return task.key, job(task.w), time.perf_counter() - t0
+    from ..master import Simulation
+
+    with Simulation(task.ssp, parameter_set=list(task.parameter_sets), start_values=dict(task.start_values),
+                    output=list(task.output), step_size=task.step_size) as sim:
+        sim.step_until(task.stop_time)
+        res = sim.result
+    return task.key, {n: np.asarray(res[n]) for n in res.dtype.names}, time.perf_counter() - t0
+
+
+# --------------------------------------------------------------------------- helpers
+def _db(x):
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(np.abs(x))
+
+
+def _git_commit() -> str:
+    try:
+        from ..build import SOURCE_ROOT
+
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=SOURCE_ROOT, capture_output=True, text=True)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=SOURCE_ROOT, capture_output=True, text=True)
+        return out.stdout.strip() + ("+changes" if dirty.stdout.strip() else "") if out.returncode == 0 else "unknown"
+    except OSError:
+        return "unknown"
+
+
+def _refined_peaks(loop, w_dense, T):
+    """Local maxima of |T| refined by a bounded scalar search on the analytic loop."""
+    from scipy.optimize import minimize_scalar
+
+    m = np.abs(T)
+    out = []
+    for i in range(1, len(w_dense) - 1):
+        if m[i] > m[i - 1] and m[i] >= m[i + 1]:
+            r = minimize_scalar(lambda x: -abs(loop.base_response([x])[0, 0]), bounds=(w_dense[i - 1], w_dense[i + 1]),
+                                method="bounded", options={"xatol": 1e-6 * w_dense[i]})
+            out.append({"w_rad_s": float(r.x), "mag_dB": float(20 * math.log10(-r.fun))})
+    return out
+
+
+def _agreement(ours, paper, close=1.25):
+    """"yes" within a factor ``close``, "partly" within the same order of magnitude, else "no"."""
+    r = ours / paper
+    if 1 / close <= r <= close:
+        return "yes"
+    return "partly" if 0.1 <= r <= 10 else "no"
+
+
+def _local_peaks(w, mag):
+    return [(float(w[i]), float(mag[i])) for i in range(1, len(w) - 1) if mag[i] > mag[i - 1] and mag[i] >= mag[i + 1]]
+
+
+# --------------------------------------------------------------------------- the reproduction
+def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
+    """Run every experiment and write the report; return the results dictionary.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created).
+    ssp : path, optional
+        The system (default: the default system, built and packed into ``build/``).
+    settings : Settings, optional
+    """
+    from ..system import default_ssp
+    from stewart_model import Platform
+
+    s = settings or Settings()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    timing: Dict[str, float] = {}
+    t_all = time.perf_counter()
+
+    t = time.perf_counter()
+    ssp = str(ssp or default_ssp())
+    timing["build and pack FMUs"] = time.perf_counter() - t
+
+    # ---------------- analytic predictions (cheap, serial)
+    t = time.perf_counter()
+    plant = Platform.from_calibration()
+    analytic = AnalyticSystem(plant)
+    w_dense = np.geomspace(1.0, 1000.0, 400)
+    dense = {}
+    loops = {}
+    for c in FIG6 + FIG9:
+        L = analytic.loop(c.controller, mass_scale=c.mass_scale, inertia_scale=c.inertia_scale)
+        loops[c.name] = L
+        dense[c.name] = L.base_response(w_dense)[0] if L.stable else None
+    boundary = _stability_boundary(analytic)
+    cont_x5 = analytic.continuous_poles(FIG9[2].controller, mass_scale=5.0, inertia_scale=5.0)
+    jacobi = {n: analytic.loop(c.controller, scheme="jacobi").spectral_radius for n, c in
+              ((c.name, c) for c in FIG6 if c.controller is not None)}
+    timing["analytic loops and stability boundary"] = time.perf_counter() - t
+
+    # ---------------- the co-simulations
+    w = fig6_frequencies(s.points)
+    tasks: List[_Task] = []
+    for c in FIG6:
+        tasks += [_Task("sine", ("fig6", c.name, i), ssp, c.parameter_sets, {}, float(x), s.amplitude) for i, x in enumerate(w)]
+    for c in FIG9[1:]:
+        if loops[c.name].stable:
+            tasks += [_Task("sine", ("fig9", c.name, i), ssp, c.parameter_sets, {}, float(x), s.amplitude)
+                      for i, x in enumerate(w)]
+    out_vars = (BASE_X, PAYLOAD_X) + tuple(FORCES) + tuple(COMMANDS)
+    for fig, runs in (("fig7", FIG7), ("fig8", FIG8)):
+        for case, r in runs.items():
+            tasks.append(_Task("time", (fig, case), ssp, r.parameter_sets, dict(r.start_values), stop_time=r.stop_time,
+                               output=out_vars))
+    for E in FIG8_EDGES:
+        for case, r in FIG8.items():
+            tasks.append(_Task("time", ("fig8_edge", case, E), ssp, r.parameter_sets,
+                               {"excitation.pulse.edge": E, "controller.sample_period": FIG8_FINE_STEP},
+                               stop_time=FIG8_FINE_STOP[case], output=out_vars, step_size=FIG8_FINE_STEP))
+    # Fig. 9, x5: does the co-simulation agree that it is unstable? A short shock run.
+    tasks.append(_Task("time", ("fig9_run", "x5"), ssp, ("ladrc_500_500", "model_x5", "shock"), {}, stop_time=0.6,
+                       output=out_vars))
+    tasks.append(_Task("time", ("fig9_run", "x0.2"), ssp, ("ladrc_500_500", "model_x0.2", "shock"), {}, stop_time=0.6,
+                       output=out_vars))
+    if s.nonlinear_check:
+        for fig, runs in (("fig7", FIG7), ("fig8", FIG8)):
+            r = runs["closed"]
+            tasks.append(_Task("time", (fig + "_nonlinear", "closed"), ssp, r.parameter_sets,
+                               {"plant.solver.mode": "nonlinear"}, stop_time=r.stop_time if fig == "fig8" else 1.0,
+                               output=out_vars))
+    # longest first, for a balanced pool
+    def cost(k):  # rough seconds of work, to start the longest first
+        if k.kind == "sine":
+            return 6.0 / max(k.w, 1.0) + 1.0
+        steps = k.stop_time / (k.step_size or 5e-4)
+        return steps * (1e-2 if "nonlinear" in k.key[0] else 1.5e-4)
+
+    tasks.sort(key=lambda k: -cost(k))
+    t = time.perf_counter()
+    results = parallel_map(_run, tasks, cluster=s.cluster, progress=s.progress, desc="co-simulations")
+    timing["co-simulations (wall)"] = time.perf_counter() - t
+    by_key = {k: v for k, v, _ in results}
+    cpu = {}
+    for k, _, dt in results:
+        group = k[0]
+        cpu[group] = cpu.get(group, 0.0) + dt
+    for g, dt in sorted(cpu.items()):
+        timing[f"  {g} (summed over workers)"] = dt
+
+    # ---------------- assemble
+    t = time.perf_counter()
+    res: Dict[str, Any] = {"provenance": {
+        "commit": _git_commit(), "ssp": ssp, "python": _platform.python_version(), "machine": _platform.platform(),
+        "settings": {"points": s.points, "amplitude_m": s.amplitude, "cluster": str(s.cluster)}}}
+    fig6 = {"curves": {}}
+    crosscheck = {}
+    for c in FIG6:
+        pts: List[FRFPoint] = [by_key[("fig6", c.name, i)] for i in range(len(w))]
+        H = np.array([p.H for p in pts])
+        Ta = loops[c.name].base_response(w)[0]
+        fig6["curves"][c.name] = _curve_dict(c, w, H, pts, Ta)
+        crosscheck[c.name] = _crosscheck(w, H, Ta)
+    res["fig6"] = fig6
+    res["crosscheck"] = crosscheck
+    res["fig7"] = _fig7(by_key, s.nonlinear_check)
+    res["fig8"] = _fig8(by_key, s.nonlinear_check)
+    res["fig9"] = _fig9(by_key, loops, w, cont_x5)
+    res["stability_boundary"] = boundary
+    res["jacobi_spectral_radius"] = jacobi
+    res["analytic_dense"] = {"w_rad_s": w_dense.tolist(),
+                             **{n: (None if v is None else {"mag_dB": _db(v).tolist(),
+                                                             "phase_deg": np.degrees(np.angle(v)).tolist()})
+                                for n, v in dense.items()}}
+    res["fig6"]["passive_peaks"] = _refined_peaks(loops["passive"], w_dense, dense["passive"])
+    res["claims"] = _claims(res, dense, w_dense)
+    timing["analysis"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    _figures(out, res, dense, w_dense, by_key)
+    timing["figures"] = time.perf_counter() - t
+    timing["total"] = time.perf_counter() - t_all
+    res["timing_s"] = timing
+    with open(out / "results.json", "w", encoding="utf-8") as f:
+        json.dump(res, f, indent=1, default=_json_default)
+        f.write("\n")
+    (out / "report.md").write_text(_report(res), encoding="utf-8")
+    return res
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, complex):
+        return [o.real, o.imag]
+    raise TypeError(type(o).__name__)
+
+
+def _curve_dict(c: Curve, w, H, pts, Ta) -> dict:
+    return {
+        "label": c.label, "paper": c.paper, "w_rad_s": w.tolist(), "mag_dB": _db(H).tolist(),
+        "phase_deg": np.degrees(np.angle(H)).tolist(), "analytic_mag_dB": _db(Ta).tolist(),
+        "analytic_phase_deg": np.degrees(np.angle(Ta)).tolist(),
+        "converged": [p.converged for p in pts], "settle_time_s": [p.settle_time for p in pts],
+        "simulated_time_s": float(sum(p.simulated_time for p in pts)),
+    }
+
+
+def _crosscheck(w, H, Ta, floor_db=-60.0) -> dict:
+    sel = _db(Ta) > floor_db
+    ddb = np.abs(_db(H) - _db(Ta))[sel]
+    dph = np.abs(np.degrees(np.angle(H / Ta)))[sel]
+    return {"points_compared": int(sel.sum()), "max_abs_dB": float(ddb.max(initial=0.0)),
+            "max_abs_deg": float(dph.max(initial=0.0)), "floor_dB": floor_db}
+
+
+def _stability_boundary(analytic: AnalyticSystem) -> dict:
+    """Largest and smallest common scale of the model's payload mass and inertia that keep the
+    loop stable, per tuning (bisection on log scale; the loop at scale 1 is stable)."""
+    out = {}
+    for name, (wo, wc) in TUNINGS.items():
+        from stewart_ladrc.law import LADRCParams
+
+        p = LADRCParams(wo, wc)
+
+        def stable(x):
+            return analytic.loop(p, mass_scale=x, inertia_scale=x).stable
+
+        def edge(lo, hi):  # stable(lo) != stable(hi); log bisection to 0.1 %
+            while hi / lo > 1.001:
+                mid = math.sqrt(lo * hi)
+                if stable(mid) == stable(lo):
+                    lo = mid
+                else:
+                    hi = mid
+            return math.sqrt(lo * hi)
+
+        up = 1.0
+        while stable(up) and up < 1e4:
+            up *= 2.0
+        upper = edge(up / 2.0, up) if up < 1e4 else None
+        dn = 1.0
+        while stable(dn) and dn > 1e-4:
+            dn /= 2.0
+        lower = edge(dn, dn * 2.0) if dn > 1e-4 else None
+        out[name] = {"largest_stable_scale": upper, "smallest_stable_scale": lower,
+                     "note": "scale of the controller model's payload mass and inertia; plant unchanged; "
+                             "None: stable over the whole range searched (1e-4 to 1e4)"}
+    return out
+
+
+def _amplitude(run, t_from):
+    t = run["time"]
+    sel = t >= t_from
+    return fit_sine(t[sel], run[PAYLOAD_X][sel], 60.6).amplitude
+
+
+def _forces(run):
+    f = np.max(np.abs(np.column_stack([run[n] for n in FORCES])))
+    cmd = np.max(np.abs(np.column_stack([run[n] for n in COMMANDS])))
+    return float(f), float(cmd), bool(cmd > U_MAX)
+
+
+def _fig7(by_key, nonlinear) -> dict:
+    o, c = by_key[("fig7", "open")], by_key[("fig7", "closed")]
+    ao, ac = _amplitude(o, 6.0), _amplitude(c, 1.0)
+    fo, cmdo, _ = _forces(o)
+    fc, cmdc, sat = _forces(c)
+    d = {"base_amplitude_m": 1e-4, "w_rad_s": 60.6, "open_amplitude_m": ao, "closed_amplitude_m": ac,
+         "ratio_closed_over_open": ac / ao, "attenuation_dB": float(-_db(ac / ao)),
+         "closed_peak_force_N": fc, "closed_peak_command_N": cmdc, "force_limit_N": U_MAX, "limit_active": sat}
+    if nonlinear:
+        n = by_key[("fig7_nonlinear", "closed")]
+        k = min(len(n["time"]), len(c["time"]))
+        d["nonlinear_closed_max_difference_m"] = float(np.max(np.abs(n[PAYLOAD_X][:k] - c[PAYLOAD_X][:k])))
+        d["nonlinear_closed_compared_s"] = float(n["time"][k - 1])
+    return d
+
+
+def _shock_metrics(run, settle=True) -> dict:
+    t, x = run["time"], run[PAYLOAD_X]
+    after = t >= 0.1
+    pk = peak(x[after])
+    st = settling_time(t, x, band=0.02, final=0.0, reference=pk, start=0.1) if settle else None
+    f, cmd, sat = _forces(run)
+    later = t >= 0.1 + 5e-3  # the ringing after the pulse (1 ms) is over
+    return {"peak_m": pk, "peak_after_pulse_m": peak(x[later]) if later.any() else None, "settling_2pct_s": st,
+            "peak_force_N": f, "peak_command_N": cmd, "limit_active": sat}
+
+
+def _fig8(by_key, nonlinear) -> dict:
+    o = _shock_metrics(by_key[("fig8", "open")])
+    c = _shock_metrics(by_key[("fig8", "closed")])
+    d = {"open_peak_m": o["peak_m"], "closed_peak_m": c["peak_m"], "open_settling_s": o["settling_2pct_s"],
+         "closed_settling_s": c["settling_2pct_s"], "peak_ratio_closed_over_open": c["peak_m"] / o["peak_m"],
+         "closed_peak_force_N": c["peak_force_N"], "closed_peak_command_N": c["peak_command_N"],
+         "limit_active": c["limit_active"], "settling_definition": "2 % of the peak, measured from the pulse at 0.1 s",
+         "pulse": "base x 1e-3 m, 1 ms wide at t = 0.1 s; ideal rectangle: the displacement steps on the 2 kHz grid, "
+                  "velocity and acceleration reported as 0",
+         "edge_study_step_s": FIG8_FINE_STEP, "edges": {}}
+    for E in FIG8_EDGES:
+        oo = _shock_metrics(by_key[("fig8_edge", "open", E)], settle=False)
+        cc = _shock_metrics(by_key[("fig8_edge", "closed", E)])
+        d["edges"][f"{E * 1e3:g} ms"] = {"edge_s": E, "open": oo, "closed": cc,
+                                          "peak_ratio_closed_over_open": cc["peak_m"] / oo["peak_m"]}
+    if nonlinear:
+        n = by_key[("fig8_nonlinear", "closed")]
+        lin = by_key[("fig8", "closed")]
+        k = min(len(n["time"]), len(lin["time"]))
+        d["nonlinear_closed_max_difference_m"] = float(np.max(np.abs(n[PAYLOAD_X][:k] - lin[PAYLOAD_X][:k])))
+        d["nonlinear_closed_peak_m"] = peak(n[PAYLOAD_X][n["time"] >= 0.1])
+    return d
+
+
+def _fig9(by_key, loops, w, cont_x5) -> dict:
+    d = {}
+    for c in FIG9:
+        L = loops[c.name]
+        entry = {"label": c.label, "stable": L.stable, "spectral_radius": L.spectral_radius,
+                 "mass_scale": c.mass_scale, "inertia_scale": c.inertia_scale}
+        if c.name == "x1":
+            entry["note"] = "the Fig. 6 purple curve"
+        elif L.stable:
+            pts = [by_key[("fig9", c.name, i)] for i in range(len(w))]
+            H = np.array([p.H for p in pts])
+            Ta = L.base_response(w)[0]
+            entry.update(_curve_dict(c, w, H, pts, Ta))
+            entry["crosscheck"] = _crosscheck(w, H, Ta)
+        else:
+            entry["curve"] = None
+            entry["note"] = "unstable: no frequency response exists, none is plotted"
+        run = by_key.get(("fig9_run", c.name))
+        if run is not None:
+            x = run[PAYLOAD_X]
+            entry["cosim_shock_run"] = {"peak_m_first_0.3s": peak(x[run["time"] <= 0.3]), "peak_m_last_0.1s":
+                                        peak(x[run["time"] >= run["time"][-1] - 0.1]),
+                                        "peak_command_N": _forces(run)[1]}
+        d[c.name] = entry
+    d["x5"]["continuous_time_max_real_pole_1_per_s"] = float(np.max(cont_x5.real))
+    return d
+
+
+# --------------------------------------------------------------------------- the claims
+def _claims(res, dense, w_dense) -> List[dict]:
+    rows = []
+
+    def row(claim, ours, agrees, why=""):
+        rows.append({"claim": claim, "ours": ours, "agrees": agrees, "why_not": why})
+
+    pd = _db(dense["passive"])
+    pks = sorted(res["fig6"]["passive_peaks"], key=lambda p: -p["mag_dB"])[:2]
+    pks.sort(key=lambda p: p["w_rad_s"])
+    ok = len(pks) == 2 and all(abs(p["w_rad_s"] / t - 1) < 0.005 for p, t in zip(pks, (60.6, 116.0)))
+    row("Passive peaks at 60.6 and 116.0 rad/s", " and ".join(f"{p['w_rad_s']:.2f}" for p in pks) + " rad/s "
+        f"(co-simulated points agree with the analytic curve within {res['crosscheck']['passive']['max_abs_dB']:.1e} dB)",
+        "yes" if ok else "no", "calibrated to them: the paper gives no joint geometry and no damping")
+    mx = max(p["mag_dB"] for p in pks)
+    row("Open-loop maximum 24.6 dB", f"{mx:.2f} dB", "yes" if abs(mx - 24.6) < 0.3 else "no", "calibrated to it")
+    # attenuation below 300 rad/s
+    sel = w_dense < 300
+    txt, ok = [], True
+    for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
+        diff = _db(dense[n])[sel] - pd[sel]
+        worst = float(diff.max())
+        above = w_dense[sel][diff > 0]
+        ok &= worst < 0
+        txt.append(f"{n}: max {worst:+.1f} dB vs passive" + (f" (above passive from {above.min():.0f} rad/s)" if above.size else ""))
+    row("Below 300 rad/s the amplification is attenuated significantly", "; ".join(txt), "yes" if ok else "partly",
+        "" if ok else "a closed loop with a low observer bandwidth rises above the passive curve below 300 rad/s")
+    # about 30 dB at low frequency
+    lf = {n: float(-_db(dense[n])[0]) for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500")}
+    row("About 30 dB attenuation at low frequency", ", ".join(f"{n}: {v:.1f} dB at 1 rad/s" for n, v in lf.items()),
+        "partly", "30 dB holds for w_o = w_c = 100 (27.8 dB at 1 rad/s); the higher bandwidths attenuate far more; "
+                  "the attenuation grows as the frequency falls (a 'type' behaviour of the ESO loop), so one number "
+                  "does not describe it")
+    # as passive above 300 rad/s
+    sel = w_dense >= 300
+    txt, worst_all = [], -math.inf
+    for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
+        diff = _db(dense[n])[sel] - pd[sel]
+        worst_all = max(worst_all, float(np.abs(diff).max()))
+        txt.append(f"{n}: {float(diff.min()):+.1f} to {float(diff.max()):+.1f} dB vs passive")
+    passive_hf = float(pd[-1])
+    row("Above 300 rad/s the closed loop performs as the passive platform", "; ".join(txt),
+        "yes" if worst_all < 1.0 else "no",
+        "" if worst_all < 1.0 else
+        f"the controllers with w_o = 500 rad/s still act above 300 rad/s; with the 2 kHz sampling and the ESO's "
+        f"phase lag they amplify there. Note also that the passive curve itself levels off at {passive_hf:.1f} dB "
+        f"(the stators' inertia couples base acceleration into the payload), not the low-pass roll-off the paper describes")
+    row("The passive structure is a low-pass system (attenuates high frequencies)",
+        f"passive |T| = {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
+        "partly", "with Table 1's leg masses (1.16 kg stators against an 8.14 kg payload) base acceleration couples "
+                  "through the legs' inertia: the curve flattens near -10.6 dB instead of falling 40 dB/decade "
+                  "(massless legs: -35 dB at 1000 rad/s); confirmed against MuJoCo with a moving base")
+    # resonance peaks disappear
+    txt, ok = [], True
+    for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
+        m = _db(dense[n])
+        pk = [(a, b) for a, b in _local_peaks(w_dense, m) if b > -3.0]
+        ok &= not pk
+        txt.append(f"{n}: " + (", ".join(f"{b:+.1f} dB at {a:.0f} rad/s" for a, b in pk) if pk else "no peak above -3 dB"))
+    row("The open-loop resonance peaks disappear", "; ".join(txt), "yes" if ok else "partly",
+        "" if ok else "the lowest bandwidth leaves a residual peak")
+    f7 = res["fig7"]
+    r7 = f7["ratio_closed_over_open"]
+    a7 = _agreement(r7, 1e-3)
+    row("Fig. 7: the sine response is attenuated to 1/1000 of the open loop",
+        f"1/{1 / r7:.0f} ({f7['attenuation_dB']:.1f} dB): {f7['open_amplitude_m']:.3e} m open, "
+        f"{f7['closed_amplitude_m']:.3e} m closed; peak force {f7['closed_peak_force_N']:.1f} N, limit "
+        f"{'active' if f7['limit_active'] else 'not reached'}", a7,
+        "" if a7 == "yes" else
+        f"the ratio is the closed-loop |T| at 60.6 rad/s ({-20 * math.log10(f7['closed_amplitude_m'] / 1e-4):.1f} dB "
+        "below the base) over the calibrated open-loop peak (24.6 dB): with the paper's own tuning and the physics "
+        "of Table 1 it is 1/" f"{1 / r7:.0f}, not 1/1000")
+    f8 = res["fig8"]
+    so, sc = f8["open_settling_s"], f8["closed_settling_s"]
+    a8 = "yes" if _agreement(so, 3.0) == "yes" and _agreement(sc, 0.05) == "yes" else \
+        ("partly" if "no" not in (_agreement(so, 3.0), _agreement(sc, 0.05)) else "no")
+    sigma_band = math.exp(-1.88 * 3.0)
+    row("Fig. 8: settling from 3 s to 0.05 s", f"{so:.2f} s open, {sc:.3f} s closed (2 % of the peak)", a8,
+        "" if a8 == "yes" else
+        "the settling time depends on the band chosen, which the paper does not give: the open loop decays with the "
+        f"x mode (zeta = 0.031 at 60.7 rad/s, 1.88 1/s), so 3 s corresponds to a band of {sigma_band:.1%} of the "
+        "peak; the closed loop settles faster than claimed")
+    r8 = f8["peak_ratio_closed_over_open"]
+    smooth = [d for d in f8["edges"].values() if d["edge_s"] > 0]
+    a8b = _agreement(r8, 0.1)
+    row("Fig. 8: the shock response is attenuated to 1/10",
+        f"peak ratio 1/{1 / r8:.1f} with the ideal pulse at 2 kHz ({f8['open_peak_m']:.3e} m open, "
+        f"{f8['closed_peak_m']:.3e} m closed, peak force {f8['closed_peak_force_N']:.1f} N, limit "
+        f"{'active' if f8['limit_active'] else 'not reached'}); with smooth edges at 40 kHz: " +
+        ", ".join(f"1/{1 / d['peak_ratio_closed_over_open']:.1f} (edge {d['edge_s'] * 1e3:g} ms, force "
+                  f"{d['closed']['peak_force_N']:.0f} N{', limit active' if d['closed']['limit_active'] else ''})"
+                  for d in smooth), a8b,
+        "" if a8b == "yes" else "the ratio depends on how the pulse's edges are modelled (the ideal step has no "
+        "velocity to drive the dampers) and on the force limit; see the edge table")
+    f9 = res["fig9"]
+    row("Fig. 9: with the model's mass and inertia x5 the response is only slightly larger",
+        f"x5: {'stable' if f9['x5']['stable'] else 'UNSTABLE'} (spectral radius {f9['x5']['spectral_radius']:.4f}; "
+        f"continuous-time loop also unstable, pole at Re = {f9['x5']['continuous_time_max_real_pole_1_per_s']:+.0f} 1/s); "
+        f"x0.2: {'stable' if f9['x0.2']['stable'] else 'unstable'}",
+        "no" if not f9["x5"]["stable"] else "yes",
+        "overestimating mass and inertia x5 makes B^-1 five times too large: the loop gain b/b0 is ~5, beyond what "
+        "w_o = w_c = 500 rad/s tolerates (largest stable scale "
+        f"{res['stability_boundary']['ladrc_500_500']['largest_stable_scale']:.2f}); not a sampling effect, the "
+        "continuous design is unstable too")
+    if dense.get("x0.2") is not None:
+        d02 = _db(dense["x0.2"]) - _db(dense["x1"])
+        worst = float(np.abs(d02).max())
+        wworst = float(w_dense[int(np.argmax(np.abs(d02)))])
+        row("Fig. 9: modelling errors in B only slightly affect the response (x0.2)",
+            f"x0.2 differs from the exact model by up to {worst:.1f} dB (at {wworst:.0f} rad/s); "
+            f"{float(-_db(dense['x0.2'])[0]):.1f} dB of attenuation at 1 rad/s instead of {float(-_db(dense['x1'])[0]):.1f}",
+            "yes" if worst < 3.0 else "partly",
+            "" if worst < 3.0 else "underestimating the mass divides the effective loop gain by five: the disturbance "
+            "rejection bandwidth drops and so does the low-frequency attenuation (by about 20 log10 5 per order of "
+            "the loop)")
+    return rows
+
+
+# --------------------------------------------------------------------------- figures and report
+def _figures(out: Path, res, dense, w_dense, by_key):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"passive": "tab:blue", "ladrc_100_100": "tab:red", "ladrc_500_100": "tab:orange",
+              "ladrc_500_500": "tab:purple", "x0.2": "tab:green", "x5": "tab:brown"}
+    # Fig. 6
+    fig, ax = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    for name, c in res["fig6"]["curves"].items():
+        ax[0].semilogx(w_dense, _db(dense[name]), color=colors[name], lw=1.2, label=f"{c['label']} (analytic)")
+        ax[0].semilogx(c["w_rad_s"], c["mag_dB"], "o", color=colors[name], ms=4, mfc="none", label="co-simulated")
+        ax[1].semilogx(w_dense, np.degrees(np.angle(dense[name])), color=colors[name], lw=1.2)
+        ax[1].semilogx(c["w_rad_s"], c["phase_deg"], "o", color=colors[name], ms=4, mfc="none")
+    ax[0].set_ylabel("|x_p / x_b| [dB]")
+    ax[1].set_ylabel("phase [deg]")
+    ax[1].set_xlabel("w [rad/s]")
+    ax[0].set_title("Fig. 6: transmissibility base x -> payload x (lines: analytic discrete loop; circles: co-simulation)")
+    ax[0].legend(fontsize=7, ncol=2)
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig6.png", dpi=120)
+    plt.close(fig)
+    # Fig. 7
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6))
+    for case, color in (("open", "tab:blue"), ("closed", "tab:purple")):
+        r = by_key[("fig7", case)]
+        ax[0].plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
+    ax[0].set_ylabel("payload x [mm]")
+    ax[0].set_xlabel("t [s]")
+    ax[0].legend()
+    ax[0].set_title("Fig. 7: base x sine 0.1 mm at 60.6 rad/s")
+    r = by_key[("fig7", "closed")]
+    ax[1].plot(r["time"], r[PAYLOAD_X] * 1e6, color="tab:purple", lw=0.8)
+    ax[1].set_ylabel("closed loop payload x [um]")
+    ax[1].set_xlabel("t [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig7.png", dpi=120)
+    plt.close(fig)
+    # Fig. 8
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8))
+    for case, color in (("open", "tab:blue"), ("closed", "tab:purple")):
+        r = by_key[("fig8", case)]
+        ax[0].plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
+    ax[0].set_ylabel("payload x [mm]")
+    ax[0].legend()
+    ax[0].set_title("Fig. 8: base x pulse 1 mm, 1 ms at t = 0.1 s (ideal edges)")
+    r = by_key[("fig8", "closed")]
+    sel = r["time"] <= 0.4
+    ax[1].plot(r["time"][sel], r[PAYLOAD_X][sel] * 1e3, color="tab:purple", lw=0.8)
+    ax[1].set_ylabel("closed loop payload x [mm]")
+    for n, col in zip(FORCES, plt.cm.viridis(np.linspace(0, 1, 6))):
+        ax[2].plot(r["time"][sel], r[n][sel], color=col, lw=0.8, label=n.split(".")[-1])
+    ax[2].axhline(U_MAX, color="k", ls=":", lw=0.8)
+    ax[2].axhline(-U_MAX, color="k", ls=":", lw=0.8)
+    ax[2].set_ylabel("leg force [N]")
+    ax[2].set_xlabel("t [s]")
+    ax[2].legend(fontsize=7, ncol=3)
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "fig8.png", dpi=120)
+    plt.close(fig)
+    # Fig. 9
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.semilogx(w_dense, _db(dense["x1"]), color="tab:purple", lw=1.2, label="model exact (analytic)")
+    for name in ("x0.2", "x5"):
+        e = res["fig9"][name]
+        if e["stable"]:
+            ax.semilogx(w_dense, _db(dense[name]), color=colors[name], lw=1.2, label=f"{e['label']} (analytic)")
+            ax.semilogx(e["w_rad_s"], e["mag_dB"], "o", color=colors[name], ms=4, mfc="none", label="co-simulated")
+        else:
+            ax.text(0.02, 0.05, f"{e['label']}: closed loop UNSTABLE (spectral radius {e['spectral_radius']:.3f}): "
+                    "no frequency response", transform=ax.transAxes, color=colors[name], fontsize=9)
+    ax.set_xlabel("w [rad/s]")
+    ax.set_ylabel("|x_p / x_b| [dB]")
+    ax.set_title("Fig. 9: LADRC 500/500 with model error in B (plant unchanged)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "fig9.png", dpi=120)
+    plt.close(fig)
+
+
+def _fmt(x, unit="", digits=3):
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float) and math.isinf(x):
+        return "not settled"
+    return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
+
+
+def _report(res) -> str:
+    L = []
+    p = res["provenance"]
+    L.append("# Reproduction of the paper's section 4 through the co-simulation\n")
+    L.append(f"Commit `{p['commit']}`, Python {p['python']}, {p['machine']}. System: `{p['ssp']}`. Every curve "
+             "point and time history below is a co-simulation of the FMUs through our master at 2 kHz "
+             "(Gauss-Seidel, plant then controller, the excitation last); lines in the figures are the analytic "
+             "discrete loop (the linearised plant with the same holds, closed with the exact discrete LADRC).\n")
+    L.append("## Paper's claims\n")
+    L.append("| paper's claim | our result | agrees? | why not |")
+    L.append("|---|---|---|---|")
+    for r in res["claims"]:
+        L.append(f"| {r['claim']} | {r['ours']} | {r['agrees']} | {r['why_not']} |")
+    L.append("")
+    L.append("## Fig. 6: transmissibility, base x to payload x\n")
+    L.append("![Fig. 6](fig6.png)\n")
+    L.append("| w [rad/s] | " + " | ".join(res["fig6"]["curves"]) + " |")
+    L.append("|---|" + "---|" * len(res["fig6"]["curves"]))
+    curves = list(res["fig6"]["curves"].values())
+    w = curves[0]["w_rad_s"]
+    for i in range(0, len(w), max(1, len(w) // 10)):
+        L.append(f"| {w[i]:.3g} | " + " | ".join(f"{c['mag_dB'][i]:.2f} dB" for c in curves) + " |")
+    L.append("")
+    L.append("**Cross-check** (co-simulated stepped sine against the analytic discrete loop, where |T| > -60 dB):\n")
+    L.append("| curve | points | max difference [dB] | max difference [deg] |")
+    L.append("|---|---|---|---|")
+    for n, c in res["crosscheck"].items():
+        L.append(f"| {n} | {c['points_compared']} | {c['max_abs_dB']:.2e} | {c['max_abs_deg']:.2e} |")
+    L.append("")
+    f7 = res["fig7"]
+    L.append("## Fig. 7: sine 0.1 mm at 60.6 rad/s\n")
+    L.append("![Fig. 7](fig7.png)\n")
+    L.append(f"Steady amplitudes (least-squares fit of the fundamental): open {f7['open_amplitude_m']:.4e} m, closed "
+             f"{f7['closed_amplitude_m']:.4e} m, ratio 1/{1 / f7['ratio_closed_over_open']:.0f} "
+             f"({f7['attenuation_dB']:.1f} dB). Peak leg force {f7['closed_peak_force_N']:.2f} N (command "
+             f"{f7['closed_peak_command_N']:.2f} N); the 50 N limit is {'active' if f7['limit_active'] else 'not reached'}.")
+    if "nonlinear_closed_max_difference_m" in f7:
+        L.append(f" The nonlinear plant gives the same closed-loop response within "
+                 f"{f7['nonlinear_closed_max_difference_m']:.2e} m over {f7['nonlinear_closed_compared_s']:.1f} s.")
+    L.append("\n")
+    f8 = res["fig8"]
+    L.append("## Fig. 8: shock, pulse 1 mm, 1 ms wide at t = 0.1 s\n")
+    L.append("![Fig. 8](fig8.png)\n")
+    L.append(f"Pulse model: {f8['pulse']}. Settling: {f8['settling_definition']}.\n")
+    L.append(f"Peaks: open {f8['open_peak_m']:.4e} m, closed {f8['closed_peak_m']:.4e} m (ratio "
+             f"1/{1 / f8['peak_ratio_closed_over_open']:.1f}); settling: open {_fmt(f8['open_settling_s'], 's')}, closed "
+             f"{_fmt(f8['closed_settling_s'], 's')}. Peak leg force {f8['closed_peak_force_N']:.1f} N (command "
+             f"{f8['closed_peak_command_N']:.1f} N): the 50 N limit is {'active' if f8['limit_active'] else 'not reached'}.")
+    if "nonlinear_closed_max_difference_m" in f8:
+        L.append(f" With the nonlinear plant the closed-loop peak is {f8['nonlinear_closed_peak_m']:.4e} m and the "
+                 f"histories differ by at most {f8['nonlinear_closed_max_difference_m']:.2e} m.")
+    L.append("\n\n**How much the result depends on the pulse's edges.** An ideal displacement step has infinite "
+             "velocity and acceleration. The excitation reports them as 0 and the displacement jumps on the grid, so "
+             "the damper's and the legs' inertial response to the edges is missing. A pulse with smooth edges (ramps "
+             "of the given duration, continuous up to the fourth derivative, same area, half-amplitude width 1 ms) "
+             "has exact velocity and acceleration, but at 2 kHz its edges fall between communication points and the "
+             "plant sees the ideal pulse again. So the study runs the whole loop at "
+             f"{1 / f8['edge_study_step_s'] / 1e3:g} kHz (the controller too: its exact discrete observer and "
+             "pole-mapped gains keep the poles of the 2 kHz design):\n")
+    L.append("| edge | open peak [m] | open peak after 0.105 s [m] | closed peak [m] | closed peak after 0.105 s [m] | "
+             "closed / open | closed settling [s] | closed peak force [N] | limit |")
+    L.append("|---|---|---|---|---|---|---|---|---|")
+    for e, d in f8["edges"].items():
+        L.append(f"| {'ideal' if d['edge_s'] == 0 else e} | {d['open']['peak_m']:.4e} | {d['open']['peak_after_pulse_m']:.4e} | "
+                 f"{d['closed']['peak_m']:.4e} | {d['closed']['peak_after_pulse_m']:.4e} | "
+                 f"1/{1 / d['peak_ratio_closed_over_open']:.1f} | {_fmt(d['closed']['settling_2pct_s'])} | "
+                 f"{d['closed']['peak_force_N']:.1f} | {'active' if d['closed']['limit_active'] else 'no'} |")
+    L.append("\nWith resolved edges the base acceleration during the edges is of order 1e5 m/s2, and the legs' "
+             "inertia (the coupling that flattens the passive transmissibility at -10.6 dB, in antiphase) moves the "
+             "payload by about -0.3 times the base displacement while the pulse lasts: a 0.3 mm excursion within "
+             "the millisecond of the pulse, which no controller limited to 50 N per leg can prevent. What differs "
+             "between open and closed loop is the ringing afterwards (columns 'after 0.105 s').\n")
+    f9 = res["fig9"]
+    L.append("## Fig. 9: model error in B (w_o = w_c = 500)\n")
+    L.append("![Fig. 9](fig9.png)\n")
+    L.append("| case | stable | spectral radius of the discrete loop | note |")
+    L.append("|---|---|---|---|")
+    for n in ("x1", "x0.2", "x5"):
+        e = f9[n]
+        note = e.get("note", "")
+        if n != "x1" and e["stable"] and "crosscheck" in e:
+            note = f"co-simulation vs analytic: {e['crosscheck']['max_abs_dB']:.1e} dB, {e['crosscheck']['max_abs_deg']:.1e} deg"
+        if "cosim_shock_run" in e:
+            r = e["cosim_shock_run"]
+            note += f"; co-simulated shock: peak {r['peak_m_first_0.3s']:.2e} m in the first 0.3 s, {r['peak_m_last_0.1s']:.2e} m in the last 0.1 s"
+        L.append(f"| {e['label']} | {'yes' if e['stable'] else '**no**'} | {e['spectral_radius']:.5f} | {note} |")
+    L.append("")
+    L.append("## Stability boundary\n")
+    L.append("Common scale factor on the controller model's payload mass and inertia (plant unchanged) at which the "
+             "closed loop loses stability (analytic discrete loop, Gauss-Seidel coupling):\n")
+    L.append("| tuning | smallest stable scale | largest stable scale |")
+    L.append("|---|---|---|")
+    for n, b in res["stability_boundary"].items():
+        L.append(f"| {n} | {_fmt(b['smallest_stable_scale'])} | {_fmt(b['largest_stable_scale'])} |")
+    L.append("\nWith the Jacobi scheme (one step of loop delay) the spectral radii are "
+             + ", ".join(f"{n}: {v:.4f}" for n, v in res["jacobi_spectral_radius"].items()) + ".\n")
+    L.append("## Where the time went\n")
+    L.append("| phase | seconds |")
+    L.append("|---|---|")
+    for k, v in res["timing_s"].items():
+        L.append(f"| {k} | {v:.1f} |")
+    L.append("")
+    return "\n".join(L)
