@@ -143,7 +143,8 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
             else:
                 shutil.copy2(p, dst)
             project.append(str(dst))
-        job = {"script": str(script), "dest": str(fmu), "files": project, "options": src.options}
+        # the child runs in the staging folder: give it an absolute destination
+        job = {"script": str(script), "dest": str(fmu.resolve()), "files": project, "options": src.options}
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(stage / "files"), os.environ.get("PYTHONPATH", "")]))
         proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(job)], cwd=stage, env=env,
                               capture_output=True, text=True)

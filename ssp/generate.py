@@ -83,9 +83,13 @@ def build(out: Path):
     tuning = LADRCParams.from_paper()
 
     # ---- parameter sets bound to the components
+    wrench_units = ["N", "N", "N", "N.m", "N.m", "N.m"]
+    pose_units = ["m", "m", "m", "rad", "rad", "rad"]
     plant_set = ssp.ParameterSet(
-        "plant", [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform)],
-        description="Plant parameters: Table 1 and the calibrated geometry and damping (fmus/plant/calibrate.py)")
+        "plant", [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform)]
+        + [ssp.Parameter(f"payload.wrench[{i + 1}]", "Real", 0.0, wrench_units[i]) for i in range(6)],
+        description="Plant parameters: Table 1 and the calibrated geometry and damping (fmus/plant/calibrate.py); "
+                    "and the unconnected input payload.wrench, set to 0 on purpose (no external wrench)")
     model_set = ssp.ParameterSet(
         "controller_model",
         [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform, INERTIA_PARAMETERS, prefix="model.")]
@@ -97,8 +101,10 @@ def build(out: Path):
          ssp.Parameter("xi", "Real", tuning.xi), ssp.Parameter("b0", "Real", tuning.b0),
          ssp.Parameter("u_max", "Real", tuning.u_max, "N"), ssp.Parameter("sample_period", "Real", tuning.h, "s"),
          ssp.Parameter("active", "Boolean", True), ssp.Parameter("observer", "String", tuning.observer),
-         ssp.Parameter("gains", "String", tuning.gains)],
-        description="Default tuning: w_o = w_c = 500 rad/s, force limit 50 N, 2 kHz (paper, section 4)")
+         ssp.Parameter("gains", "String", tuning.gains)]
+        + [ssp.Parameter(f"reference[{i + 1}]", "Real", 0.0, pose_units[i]) for i in range(6)],
+        description="Default tuning: w_o = w_c = 500 rad/s, force limit 50 N, 2 kHz (paper, section 4); and the "
+                    "unconnected input reference, set to 0 on purpose (hold the payload at home)")
     excitation_set = ssp.ParameterSet(
         "excitation", [ssp.Parameter(k.split(".", 1)[1], _ssp_type(v), v) for k, v in NAMED_SETS["sine_60.6"][1].items()],
         description="Default base motion: the paper's Fig. 7 sine")
@@ -146,8 +152,9 @@ def build(out: Path):
     system = ssp.System(
         "StewartIsolation", components=components, connections=connections,
         description=("Hybrid six-axis isolation platform: the Stewart plant, the LADRC controller closing the loop on "
-                     "the measured payload pose, and a base-motion source. Unconnected on purpose: plant.payload.wrench "
-                     "(external wrench, 0) and controller.reference (hold the payload at home, 0)."),
+                     "the measured payload pose, and a base-motion source. Unconnected on purpose, their values set "
+                     "in the bound parameter sets: plant.payload.wrench (external wrench, 0) and controller.reference "
+                     "(hold the payload at home, 0)."),
         annotations=ann["system"])
     structure = ssp.SystemStructure(
         "StewartIsolation", system, units=units,

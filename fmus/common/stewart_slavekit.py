@@ -372,13 +372,16 @@ class ArraySlave(Fmi2Slave):
                 mv = list(root).index(root.find("ModelVariables"))
                 root.insert(mv, de)
             de.set("stepSize", repr(float(self.default_step_size)))
-        # units, min, max on the Real elements
+        # units, min, max on the Real elements; start values with round-trip precision
+        # (pythonfmu writes 16 significant digits, one short of a double's 17)
         for sv in root.find("ModelVariables"):
             vr = int(sv.get("valueReference"))  # pythonfmu: vr = declaration index
             meta = self._meta.get(vr, {})
             real = sv.find("Real")
             if real is None:
                 continue
+            if real.get("start") is not None and self._pos[vr] >= 0:
+                real.set("start", repr(float(self.values[self._pos[vr]])))
             if meta.get("unit") and meta["unit"] != "1":
                 real.set("unit", meta["unit"])
             for key in ("min", "max"):

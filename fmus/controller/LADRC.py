@@ -97,8 +97,8 @@ class LADRC(ArraySlave):
         for sl in (self.s_u, self.s_ucmd):
             for n in self.names_in(sl):
                 self.initial_dependencies[n] = everything
-        for n in self.names_in(self.s_z1):
-            self.initial_dependencies[n] = self.names_in(self.s_y)
+        for n, y in zip(self.names_in(self.s_z1), self.names_in(self.s_y)):
+            self.initial_dependencies[n] = [y]  # z1 = y0, channel by channel
         self._ctrl = None
 
     # ------------------------------------------------------------------ configuration
