@@ -197,7 +197,8 @@ def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = F
         client = own_client = Client(cluster)
     else:
         n = os.cpu_count() or 1 if cluster == "local" else int(cluster)
-        own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.WARNING)
         client = own_client = Client(own_cluster)
     try:
         futures = [client.submit(fn, x, pure=False) for x in items]

@@ -722,7 +722,7 @@ def _exit_code(error: BaseException) -> Tuple[int, str, str]:
     return 9, "the command failed", "See the message above."
 
 
-_LOGGERS = ("cosim", "cosim.fmu")
+_LOGGERS = ("cosim", "cosim.fmu", "distributed")
 
 
 def _configure_logging(verbose: bool) -> Callable[[], None]:
@@ -740,6 +740,7 @@ def _configure_logging(verbose: bool) -> Callable[[], None]:
         handler.setFormatter(logging.Formatter(f"{PROG}: %(levelname)s: %(name)s: %(message)s"))
         root.addHandler(handler)
     logging.getLogger("cosim").setLevel(logging.INFO if verbose else logging.WARNING)
+    logging.getLogger("distributed").setLevel(logging.INFO if verbose else logging.WARNING)
     logging.getLogger("cosim.fmu").setLevel(logging.INFO if verbose else logging.CRITICAL + 1)
 
     def restore() -> None:

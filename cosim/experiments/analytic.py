@@ -109,6 +109,30 @@ class AnalyticSystem:
         D = np.hstack([D[:, 6:], D[:, :6]])
         return DiscreteLoop(A, Bcl, C, D, self.h, True)
 
+    def continuous_base_response(self, controller: Optional[LADRCParams], w, axis: int = 0) -> np.ndarray:
+        """Payload pose response to a base sine along ``axis`` for the continuous-time loop
+        (the paper's design model: no sampling, no hold): ``(6, len(w))`` complex."""
+        from stewart_ladrc.analysis import mimo_controller_continuous
+
+        from stewart_model.linearize import base_frequency_response
+
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        if controller is None:
+            return base_frequency_response(self.lin, w, axis)[:6]
+        lin = self.lin
+        cols = [INPUT_SLICES[n].start + axis for n in ("base_pose", "base_velocity", "base_acceleration")]
+        Bp = np.hstack([lin.B[:, :6], lin.B[:, cols]])
+        ctrl = mimo_controller_continuous(controller, decoupling_matrix(self.plant))
+        A, B, C, D = close_loop((lin.A, Bp, lin.C[:6], np.zeros((6, 9))), ctrl, delay=0)
+        out = np.empty((6, w.size), dtype=complex)
+        eye = np.eye(A.shape[0])
+        for k, wk in enumerate(w):
+            sk = 1j * wk
+            d = np.zeros(B.shape[1], dtype=complex)
+            d[6:9] = [1.0, sk, sk * sk]  # inputs [r (6), base p, v, a]
+            out[:, k] = (C @ np.linalg.solve(sk * eye - A, B @ d) + D @ d)[:6]
+        return out
+
     def continuous_poles(self, controller: LADRCParams, model: Optional[Platform] = None, mass_scale: float = 1.0,
                          inertia_scale: float = 1.0) -> np.ndarray:
         """Poles of the continuous-time loop (the paper's design model, no sampling) [1/s]."""

@@ -155,6 +155,7 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
         dense[c.name] = L.base_response(w_dense)[0] if L.stable else None
     boundary = _stability_boundary(analytic)
     cont_x5 = analytic.continuous_poles(FIG9[2].controller, mass_scale=5.0, inertia_scale=5.0)
+    continuous_hf = {c.name: analytic.continuous_base_response(c.controller, w_dense[w_dense >= 300])[0] for c in FIG6}
     jacobi = {n: analytic.loop(c.controller, scheme="jacobi").spectral_radius for n, c in
               ((c.name, c) for c in FIG6 if c.controller is not None)}
     timing["analytic loops and stability boundary"] = time.perf_counter() - t
@@ -233,6 +234,8 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
                                                              "phase_deg": np.degrees(np.angle(v)).tolist()})
                                 for n, v in dense.items()}}
     res["fig6"]["passive_peaks"] = _refined_peaks(loops["passive"], w_dense, dense["passive"])
+    res["continuous_above_300"] = {n: {"max_dB_vs_passive": float(np.max(_db(v) - _db(continuous_hf["passive"])))}
+                                   for n, v in continuous_hf.items() if n != "passive"}
     res["claims"] = _claims(res, dense, w_dense)
     timing["analysis"] = time.perf_counter() - t
 
@@ -432,9 +435,9 @@ def _claims(res, dense, w_dense) -> List[dict]:
     # about 30 dB at low frequency
     lf = {n: float(-_db(dense[n])[0]) for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500")}
     row("About 30 dB attenuation at low frequency", ", ".join(f"{n}: {v:.1f} dB at 1 rad/s" for n, v in lf.items()),
-        "partly", "30 dB holds for w_o = w_c = 100 (27.8 dB at 1 rad/s); the higher bandwidths attenuate far more; "
-                  "the attenuation grows as the frequency falls (a 'type' behaviour of the ESO loop), so one number "
-                  "does not describe it")
+        "partly", "about 30 dB holds for w_o = w_c = 100 only; the higher bandwidths attenuate far more, and the "
+                  "attenuation grows by 20 dB per decade as the frequency falls (the extended state integrates the "
+                  "disturbance), so one number does not describe it")
     # as passive above 300 rad/s
     sel = w_dense >= 300
     txt, worst_all = [], -math.inf
@@ -443,12 +446,15 @@ def _claims(res, dense, w_dense) -> List[dict]:
         worst_all = max(worst_all, float(np.abs(diff).max()))
         txt.append(f"{n}: {float(diff.min()):+.1f} to {float(diff.max()):+.1f} dB vs passive")
     passive_hf = float(pd[-1])
+    cont = res["continuous_above_300"]
     row("Above 300 rad/s the closed loop performs as the passive platform", "; ".join(txt),
         "yes" if worst_all < 1.0 else "no",
         "" if worst_all < 1.0 else
-        f"the controllers with w_o = 500 rad/s still act above 300 rad/s; with the 2 kHz sampling and the ESO's "
-        f"phase lag they amplify there. Note also that the passive curve itself levels off at {passive_hf:.1f} dB "
-        f"(the stators' inertia couples base acceleration into the payload), not the low-pass roll-off the paper describes")
+        "above the disturbance-rejection bandwidth the loop's sensitivity exceeds 1 (the waterbed effect): the "
+        "controllers with w_o = 500 rad/s amplify there. Not a sampling effect: the continuous-time design gives "
+        + ", ".join(f"{n} up to {v['max_dB_vs_passive']:+.1f} dB" for n, v in cont.items()) + " vs passive. "
+        f"The passive curve itself levels off at {passive_hf:.1f} dB (the stators' inertia couples base acceleration "
+        "into the payload), not the low-pass roll-off the paper describes")
     row("The passive structure is a low-pass system (attenuates high frequencies)",
         f"passive |T| = {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
         "partly", "with Table 1's leg masses (1.16 kg stators against an 8.14 kg payload) base acceleration couples "
@@ -514,9 +520,10 @@ def _claims(res, dense, w_dense) -> List[dict]:
             f"x0.2 differs from the exact model by up to {worst:.1f} dB (at {wworst:.0f} rad/s); "
             f"{float(-_db(dense['x0.2'])[0]):.1f} dB of attenuation at 1 rad/s instead of {float(-_db(dense['x1'])[0]):.1f}",
             "yes" if worst < 3.0 else "partly",
-            "" if worst < 3.0 else "underestimating the mass divides the effective loop gain by five: the disturbance "
-            "rejection bandwidth drops and so does the low-frequency attenuation (by about 20 log10 5 per order of "
-            "the loop)")
+            "" if worst < 3.0 else "a model with a fifth of the mass and inertia divides the effective loop gain "
+            "b/b0 by about five: the loop is slower (spectral radius "
+            f"{res['fig9']['x0.2']['spectral_radius']:.4f} against {res['fig9']['x1']['spectral_radius']:.4f}) "
+            "and rejects less")
     return rows
 
 
@@ -539,7 +546,7 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax[0].set_ylabel("|x_p / x_b| [dB]")
     ax[1].set_ylabel("phase [deg]")
     ax[1].set_xlabel("w [rad/s]")
-    ax[0].set_title("Fig. 6: transmissibility base x -> payload x (lines: analytic discrete loop; circles: co-simulation)")
+    ax[0].set_title("Fig. 6: base x -> payload x (lines: analytic discrete loop; circles: co-simulation)", fontsize=10)
     ax[0].legend(fontsize=7, ncol=2)
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
