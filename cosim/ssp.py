@@ -840,8 +840,8 @@ def _read_master_settings(structure: SystemStructure) -> MasterSettings:
         places.append(structure.default_experiment.annotations)
     places += [structure.system.annotations, structure.annotations]
     settings = MasterSettings()
-    for annotations in places:
-        for a in annotations:
+    for group in places:
+        for a in group:
             if a.type != COSIM_ANNOTATION_TYPE or not a.xml:
                 continue
             el = a.element()
@@ -861,8 +861,8 @@ def _read_master_settings(structure: SystemStructure) -> MasterSettings:
 def _with_foreign_step(settings: MasterSettings, places) -> MasterSettings:
     if settings.step_size is not None:
         return settings
-    for annotations in places:
-        for a in annotations:
+    for group in places:
+        for a in group:
             if a.type == OSP_ANNOTATION_TYPE and a.xml:
                 fs = a.element().find(f".//{{{OSP_NS}}}FixedStepAlgorithm")
                 if fs is not None and fs.get("baseStepSize"):

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import datetime
-import json
 import math
 import time
 import xml.etree.ElementTree as ET

@@ -14,17 +14,17 @@ import math
 import platform as _platform
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
-from ..analysis import FRFPoint, _SineJob, measure_sine, parallel_map
+from ..analysis import FRFPoint, _SineJob, parallel_map
 from ..metrics import fit_sine, peak, settling_time
 from .analytic import AnalyticSystem
 from .paper import BASE_X, COMMANDS, FIG6, FIG7, FIG8, FIG8_EDGES, FIG8_FINE_STEP, FIG8_FINE_STOP, FIG9, FORCES, \
-    PAYLOAD_X, TUNINGS, Curve, TimeRun, fig6_frequencies
+    PAYLOAD_X, TUNINGS, Curve, fig6_frequencies
 
 __all__ = ["reproduce", "Settings"]
 

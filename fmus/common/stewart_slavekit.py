@@ -14,8 +14,7 @@ for the whole process, so shared module names must hold identical files).
 from __future__ import annotations
 
 import ctypes
-import math
-from typing import Dict, Iterable, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability
@@ -23,7 +22,16 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 from xml.etree.ElementTree import Element, SubElement
 
-__all__ = ["ArraySlave", "UNIT_DEFINITIONS"]
+__all__ = ["ArraySlave", "UNIT_DEFINITIONS", "POSE_UNITS", "VEL_UNITS", "ACC_UNITS", "JERK_UNITS", "SNAP_UNITS",
+           "WRENCH_UNITS"]
+
+# units of the six components of a pose vector and of its derivatives (fmus/INTERFACE.md)
+POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
+VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
+ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
+JERK_UNITS = ["m/s3", "m/s3", "m/s3", "rad/s3", "rad/s3", "rad/s3"]
+SNAP_UNITS = ["m/s4", "m/s4", "m/s4", "rad/s4", "rad/s4", "rad/s4"]
+WRENCH_UNITS = ["N", "N", "N", "N.m", "N.m", "N.m"]
 
 # FMI 2.0 BaseUnit exponents: kg, m, s, A, K, mol, cd, rad
 UNIT_DEFINITIONS: Dict[str, Dict[str, int]] = {

@@ -14,16 +14,13 @@ import math
 
 import numpy as np
 
-from stewart_slavekit import ArraySlave
+from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS
 from stewart_model import ParameterError
 from stewart_model.calibrated import load_calibrated
 from stewart_model.parameter_table import B_PARAMETERS, INERTIA_PARAMETERS, platform_from_values, platform_values
 from stewart_ladrc.decoupling import decoupling_matrix
-from stewart_ladrc.law import GAINS, OBSERVERS, LADRCParams, MimoLADRC, validate_B
+from stewart_ladrc.law import LADRCParams, MimoLADRC, validate_B
 
-POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
-VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
-ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
 TUNABLE = ("omega_o", "omega_c", "xi", "b0", "u_max")
 
 

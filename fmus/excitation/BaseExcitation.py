@@ -14,15 +14,10 @@ from __future__ import annotations
 
 
 
-from stewart_slavekit import ArraySlave
+from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS, JERK_UNITS, SNAP_UNITS
 from stewart_excitation.errors import ParameterError
 from stewart_excitation.factory import SIGNALS, make_signal
 
-POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
-VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
-ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
-JERK_UNITS = ["m/s3", "m/s3", "m/s3", "rad/s3", "rad/s3", "rad/s3"]
-SNAP_UNITS = ["m/s4", "m/s4", "m/s4", "rad/s4", "rad/s4", "rad/s4"]
 AXIS_UNIT = "in the unit of base.pose[axis]: m for axis 1-3, rad for axis 4-6"
 
 #: signal kind -> {constructor argument: FMU variable}

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stewart_slavekit import ArraySlave
+from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS, JERK_UNITS, SNAP_UNITS, WRENCH_UNITS
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
 from stewart_model.calibrated import load_calibrated
 from stewart_model.parameter_table import PLATFORM_PARAMETERS, platform_from_values, platform_values
@@ -25,12 +25,6 @@ from stewart_model.integrate import rk4_step
 from stewart_model.linearize import DiscreteLinearPlant, equilibrium, linearize
 from stewart_model.rotations import omega_matrix
 
-POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
-VEL_UNITS = ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"]
-ACC_UNITS = ["m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2"]
-JERK_UNITS = ["m/s3", "m/s3", "m/s3", "rad/s3", "rad/s3", "rad/s3"]
-SNAP_UNITS = ["m/s4", "m/s4", "m/s4", "rad/s4", "rad/s4", "rad/s4"]
-WRENCH_UNITS = ["N", "N", "N", "N.m", "N.m", "N.m"]
 MODES = ("linear", "nonlinear")
 
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import time
 import xml.etree.ElementTree as ET
 import zipfile
 
@@ -786,24 +785,3 @@ def test_two_controllers_and_the_plant_in_one_process(plant_md, plant_dir, ctrl_
         want.append(law_outputs(ref_b))
     np.testing.assert_array_equal(out_b, np.array(want))
     assert np.abs(out_b[:, :6] - u).max() > 1e-3 * np.abs(u).max()  # they really differ
-
-
-# ---------------------------------------------------------------------------- cost
-def test_dostep_cost(ctrl_md, ctrl_dir):
-    """Time of one fmi2DoStep through fmpy's raw ctypes function (no list conversion), 20000 steps,
-    best of 3; reported, not asserted (shared machines)."""
-    s = Slave(ctrl_md, ctrl_dir, "ctrl").exit()
-    try:
-        s.set(POSE_IN, [1e-5, -2e-5, 3e-6, 1e-6, -1e-6, 2e-6])
-        do_step, c = s.f._functions["fmi2DoStep"], s.f.component
-        n, best, t = 20000, math.inf, 0.0
-        for _ in range(3):
-            start = time.perf_counter()
-            for k in range(n):
-                do_step(c, t, H, 1)
-                t += H
-            best = min(best, (time.perf_counter() - start) / n)
-        assert np.all(np.isfinite(s.get(OUTPUTS)))
-    finally:
-        s.close()
-    print(f"\nLADRC fmi2DoStep: {best * 1e6:.2f} us (best of 3 x {n})")

@@ -160,7 +160,6 @@ class TestStartValues:
 
 
 def test_numpy_scalars_in_dicts_keep_their_type():
-    import numpy as np
 
     ps = ParameterSet.from_dict("x", {"a": np.float64(1.5), "b": np.int64(2), "c": np.bool_(True), "d": "s"})
     assert [p.type for p in ps.parameters] == ["Real", "Integer", "Boolean", "String"]

@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from stewart_model import BaseMotion, Dynamics, Platform
+from stewart_model import BaseMotion, Dynamics
 from stewart_model.integrate import rk4_step
 from stewart_model.kinematics import inverse_kinematics
 from stewart_model.linearize import equilibrium

@@ -1,11 +1,10 @@
 """Linearisation, exact discretisation with the Taylor base hold, and substep convergence."""
-from dataclasses import replace
 
 import numpy as np
 import pytest
 import scipy.integrate
 
-from stewart_model import BaseMotion, Dynamics
+from stewart_model import BaseMotion
 from stewart_model.integrate import rk4_step
 from stewart_model.kinematics import inverse_kinematics
 from stewart_model.linearize import (
@@ -159,7 +158,6 @@ def test_pose_velocity_acceleration_alone_lag_at_high_frequency(lin):
 def test_rk4_converges_at_fourth_order_in_substeps(dyn):
     """Error against a 64-substep reference falls ~16x per doubling of substeps."""
     X0 = np.r_[2e-3, -1e-3, 1e-3, 0.02, -0.01, 0.015, 0.05, 0, -0.02, 0.3, -0.2, 0.1]
-    base = _sine_base(0.0, amp=1e-3, w=200.0)
     Fa = np.r_[5.0, -3, 2, 0, 1, -4]
 
     def run(sub):

@@ -7,7 +7,6 @@ constant (zero-order hold).
 """
 from __future__ import annotations
 
-import numpy as np
 
 from .dynamics import BaseMotion, Dynamics
 
