@@ -156,14 +156,17 @@ def measure_sine(sim, input: str, output: str, w: float, *, periods: int = 2, mi
         if prev is not None:
             change = abs(H - prev) / max(abs(H), 1e-300)
             quiet = quiet + 1 if change < rtol else 0
-            if quiet >= 2 and settled:
+            # two quiet windows in a row; or one, when the change is already at rounding level
+            # (long windows at low frequency, in which the transient has died out entirely)
+            if settled and (quiet >= 2 or (quiet >= 1 and change < 1e-3 * rtol)):
                 break
         prev = H
     n_steps = sim.step_index - k0
     return FRFPoint(
         w=float(w), H=complex(H), input_amplitude=fi.amplitude if fi else float("nan"),
         output_amplitude=fo.amplitude if fo else float("nan"), settle_time=(n_steps - n_win) * h,
-        simulated_time=n_steps * h, converged=quiet >= 2 and stable, change=float(change), steps=n_steps,
+        simulated_time=n_steps * h, converged=stable and (quiet >= 2 or (quiet >= 1 and change < 1e-3 * rtol)),
+        change=float(change), steps=n_steps,
         wall_time=time.perf_counter() - t_start, stable=stable)
 
 

@@ -66,11 +66,13 @@ def _reproduce(args) -> int:
 
     if args.parameter_set or args.set:
         print("note: reproduce runs the paper's parameter sets; --parameter-set/--set are not applied", file=sys.stderr)
-    runnable, _ = _system(args)
     t0 = time.perf_counter()
+    runnable, _ = _system(args)
+    prelude = {"build (if needed) and pack FMUs": time.perf_counter() - t0}
     res = reproduce(args.out, runnable.path, Settings(points=args.points, cluster=_cluster(args),
                                                      nonlinear_check=not args.no_nonlinear_check,
-                                                     progress=not args.no_progress and sys.stderr.isatty()))
+                                                     progress=not args.no_progress and sys.stderr.isatty(),
+                                                     prelude_timing=prelude))
     out = Path(args.out)
     print("paper's claim | our result | agrees?")
     for r in res["claims"]:

@@ -14,7 +14,7 @@ import math
 import platform as _platform
 import subprocess
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
@@ -42,6 +42,8 @@ class Settings:
     cluster: Any = "local"  #: see cosim.analysis.parallel_map; None for serial
     nonlinear_check: bool = True  #: rerun the closed-loop Figs. 7 and 8 with the nonlinear plant
     progress: bool = True
+    #: seconds spent before :func:`reproduce` was called (e.g. building the FMUs), for the timing table
+    prelude_timing: Dict[str, float] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- tasks (run on workers)
@@ -135,12 +137,14 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     s = settings or Settings()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    timing: Dict[str, float] = {}
-    t_all = time.perf_counter()
+    timing: Dict[str, float] = dict(s.prelude_timing)
+    t_all = time.perf_counter() - sum(s.prelude_timing.values())
 
-    t = time.perf_counter()
-    ssp = str(ssp or default_ssp())
-    timing["build and pack FMUs"] = time.perf_counter() - t
+    if ssp is None:
+        t = time.perf_counter()
+        ssp = default_ssp()
+        timing["build and pack FMUs"] = time.perf_counter() - t
+    ssp = str(ssp)
 
     # ---------------- analytic predictions (cheap, serial)
     t = time.perf_counter()
