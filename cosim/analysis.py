@@ -200,6 +200,10 @@ def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = F
         client = own_client = Client(cluster)
     else:
         n = os.cpu_count() or 1 if cluster == "local" else int(cluster)
+        # one BLAS thread per worker: the workers are the parallelism (OpenBLAS threads inside
+        # the FMUs only add CPU time); the spawned workers read this at their numpy import
+        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(var, "1")
         own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                    silence_logs=logging.WARNING)
         client = own_client = Client(own_cluster)

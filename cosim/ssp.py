@@ -905,9 +905,13 @@ def _write_annotations(parent: etree._Element, prefix: str, annotations: Sequenc
         return
     ae = etree.SubElement(parent, _q(prefix, "Annotations"))
     for a in annotations:
-        e = etree.SubElement(ae, _q("ssc", "Annotation"), type=a.type)
-        if a.xml:
-            e.append(etree.fromstring(a.xml))
+        content = etree.fromstring(a.xml) if a.xml else None
+        # declare the content's namespaces on the ssc:Annotation element itself: libcosim's
+        # parser does not read an xmlns declaration on the element that uses it
+        nsmap = {k: v for k, v in (content.nsmap.items() if content is not None else ()) if k}
+        e = etree.SubElement(ae, _q("ssc", "Annotation"), type=a.type, nsmap=nsmap)
+        if content is not None:
+            e.append(content)
 
 
 def _write_units(parent: etree._Element, prefix: str, units: Sequence[Unit]) -> None:

@@ -46,7 +46,7 @@ COMPONENTS = {"plant": "StewartPlatform", "controller": "LADRC", "excitation": "
 #: elements say; applied in this order (a later file overrides an earlier one)
 PARAMETER_FILES = {
     "plant": ["plant.ssv"],
-    "controller": ["controller_model.ssv", "controller_tuning.ssv"],
+    "controller": ["controller.ssv"],
     "excitation": ["excitation.ssv"],
 }
 DEFAULT_SSV_DIR = HERE.parent / "ssp" / "resources"

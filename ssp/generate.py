@@ -16,9 +16,13 @@ Layout:
   experiment (the paper's Fig. 7: base x sine 0.1 mm at 60.6 rad/s, LADRC 500/500);
   the 2 kHz step for our master, OSP/libcosim and OMSimulator.
 * ``resources/plant.ssv``: every plant parameter (Table 1 + the calibration).
-* ``resources/controller_model.ssv``: the controller's own model of the plant.
-* ``resources/controller_tuning.ssv``: the default tuning (w_o = w_c = 500 rad/s, 50 N).
+* ``resources/controller.ssv``: the default tuning (w_o = w_c = 500 rad/s, 50 N) and
+  the controller's own model of the plant.
 * ``resources/excitation.ssv``: the default base motion.
+
+One binding per component, and every bound set named ``default``: libcosim applies
+only the first binding of a component, and ecos applies the bound sets whose name
+it is given (``default``).
 * ``resources/sets/*.ssv``: named parameter sets (``component.variable`` names),
   applied on top with ``--parameter-set NAME``: the Fig. 6 tunings, the passive
   platform, the Fig. 8 shock, the Fig. 9 model errors.
@@ -86,30 +90,28 @@ def build(out: Path):
     wrench_units = ["N", "N", "N", "N.m", "N.m", "N.m"]
     pose_units = ["m", "m", "m", "rad", "rad", "rad"]
     plant_set = ssp.ParameterSet(
-        "plant", [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform)]
+        "default", [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform)]
         + [ssp.Parameter(f"payload.wrench[{i + 1}]", "Real", 0.0, wrench_units[i]) for i in range(6)],
-        description="Plant parameters: Table 1 and the calibrated geometry and damping (fmus/plant/calibrate.py); "
+        description="Plant: Table 1 and the calibrated geometry and damping (fmus/plant/calibrate.py); "
                     "and the unconnected input payload.wrench, set to 0 on purpose (no external wrench)")
-    model_set = ssp.ParameterSet(
-        "controller_model",
-        [ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform, INERTIA_PARAMETERS, prefix="model.")]
-        + [ssp.Parameter("model.mass_scale", "Real", 1.0), ssp.Parameter("model.inertia_scale", "Real", 1.0)],
-        description="The controller's own model of the plant (for B = J_p^-1 H_p): the calibrated platform")
-    tuning_set = ssp.ParameterSet(
-        "controller_tuning",
+    model = ([ssp.Parameter(n, "Real", v, u) for n, v, u in scalars(platform, INERTIA_PARAMETERS, prefix="model.")]
+             + [ssp.Parameter("model.mass_scale", "Real", 1.0), ssp.Parameter("model.inertia_scale", "Real", 1.0)])
+    controller_set = ssp.ParameterSet(
+        "default",
         [ssp.Parameter("omega_o", "Real", tuning.omega_o, "rad/s"), ssp.Parameter("omega_c", "Real", tuning.omega_c, "rad/s"),
          ssp.Parameter("xi", "Real", tuning.xi), ssp.Parameter("b0", "Real", tuning.b0),
          ssp.Parameter("u_max", "Real", tuning.u_max, "N"), ssp.Parameter("sample_period", "Real", tuning.h, "s"),
          ssp.Parameter("active", "Boolean", True), ssp.Parameter("observer", "String", tuning.observer),
          ssp.Parameter("gains", "String", tuning.gains)]
-        + [ssp.Parameter(f"reference[{i + 1}]", "Real", 0.0, pose_units[i]) for i in range(6)],
-        description="Default tuning: w_o = w_c = 500 rad/s, force limit 50 N, 2 kHz (paper, section 4); and the "
-                    "unconnected input reference, set to 0 on purpose (hold the payload at home)")
+        + [ssp.Parameter(f"reference[{i + 1}]", "Real", 0.0, pose_units[i]) for i in range(6)] + model,
+        description="Controller: the default tuning (w_o = w_c = 500 rad/s, force limit 50 N, 2 kHz; paper, "
+                    "section 4); the unconnected input reference, set to 0 on purpose (hold the payload at home); "
+                    "and the controller's own model of the plant for B = J_p^-1 H_p (the calibrated platform)")
     excitation_set = ssp.ParameterSet(
-        "excitation", [ssp.Parameter(k.split(".", 1)[1], _ssp_type(v), v) for k, v in NAMED_SETS["sine_60.6"][1].items()],
-        description="Default base motion: the paper's Fig. 7 sine")
+        "default", [ssp.Parameter(k.split(".", 1)[1], _ssp_type(v), v) for k, v in NAMED_SETS["sine_60.6"][1].items()],
+        description="Excitation: the default base motion, the paper's Fig. 7 sine")
     bound = {"plant": [("resources/plant.ssv", plant_set)],
-             "controller": [("resources/controller_model.ssv", model_set), ("resources/controller_tuning.ssv", tuning_set)],
+             "controller": [("resources/controller.ssv", controller_set)],
              "excitation": [("resources/excitation.ssv", excitation_set)]}
 
     # ---- units used by connectors and parameters

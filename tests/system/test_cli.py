@@ -355,7 +355,7 @@ class TestValidate:
 
         folder = tmp_path / "ssp"
         shutil.copytree(REPO / "ssp", folder)
-        tuning = folder / "resources" / "controller_tuning.ssv"
+        tuning = folder / "resources" / "controller.ssv"
         text = re.sub(r'<ssv:Parameter name="reference\[\d\]">.*?</ssv:Parameter>\s*', "",
                       tuning.read_text(), flags=re.S)
         assert "reference[1]" not in text
@@ -395,8 +395,8 @@ class TestParams:
         assert set(d["components"]) == {"plant", "controller", "excitation"}
         ctrl, exc = d["components"]["controller"], d["components"]["excitation"]
         assert ctrl["omega_o"] == {**ctrl["omega_o"], "value": 500.0, "unit": "rad/s",
-                                   "source": "resources/controller_tuning.ssv", "origin": "binding"}
-        assert ctrl["model.geometry.base_joint[6,3]"]["source"] == "resources/controller_model.ssv"
+                                   "source": "resources/controller.ssv", "origin": "binding"}
+        assert ctrl["model.geometry.base_joint[6,3]"]["source"] == "resources/controller.ssv"
         assert exc["signal"]["value"] == "sine" and exc["frequency"]["value"] == 60.6
         assert d["components"]["plant"]["solver.mode"]["origin"] == "fmu"
         assert d["system"]["step_size"] == 5e-4
@@ -416,7 +416,7 @@ class TestParams:
         assert code == 0
         assert "controller (resources/LADRC.fmu):" in out and "plant (" not in out
         line = next(l for l in out.splitlines() if l.split() and l.split()[0] == "omega_c")
-        assert line.split()[1:] == ["500.0", "rad/s", "resources/controller_tuning.ssv"]
+        assert line.split()[1:] == ["500.0", "rad/s", "resources/controller.ssv"]
 
     def test_unknown_component_is_a_usage_error(self, cli, default_system):
         code, _, err = cli("params", "--ssp", default_system.ssp, "--component", "controler")
