@@ -251,7 +251,9 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     with open(out / "results.json", "w", encoding="utf-8") as f:
         json.dump(res, f, indent=1, default=_json_default)
         f.write("\n")
-    (out / "report.md").write_text(_report(res), encoding="utf-8")
+    report = _report(res)
+    (out / "report.md").write_text(report, encoding="utf-8")
+    (out / "report.html").write_text(_html(report), encoding="utf-8")
     return res
 
 
@@ -460,7 +462,7 @@ def _claims(res, dense, w_dense) -> List[dict]:
         f"The passive curve itself levels off at {passive_hf:.1f} dB (the stators' inertia couples base acceleration "
         "into the payload), not the low-pass roll-off the paper describes")
     row("The passive structure is a low-pass system (attenuates high frequencies)",
-        f"passive |T| = {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
+        f"passive transmissibility {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
         "partly", "with Table 1's leg masses (1.16 kg stators against an 8.14 kg payload) base acceleration couples "
                   "through the legs' inertia: the curve flattens near -10.6 dB instead of falling 40 dB/decade "
                   "(massless legs: -35 dB at 1000 rad/s); confirmed against MuJoCo with a moving base")
@@ -481,7 +483,7 @@ def _claims(res, dense, w_dense) -> List[dict]:
         f"{f7['closed_amplitude_m']:.3e} m closed; peak force {f7['closed_peak_force_N']:.1f} N, limit "
         f"{'active' if f7['limit_active'] else 'not reached'}", a7,
         "" if a7 == "yes" else
-        f"the ratio is the closed-loop |T| at 60.6 rad/s ({-20 * math.log10(f7['closed_amplitude_m'] / 1e-4):.1f} dB "
+        f"the ratio is the closed-loop transmissibility at 60.6 rad/s ({-20 * math.log10(f7['closed_amplitude_m'] / 1e-4):.1f} dB "
         "below the base) over the calibrated open-loop peak (24.6 dB): with the paper's own tuning and the physics "
         "of Table 1 it is 1/" f"{1 / r7:.0f}, not 1/1000")
     f8 = res["fig8"]
@@ -618,6 +620,58 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     fig.tight_layout()
     fig.savefig(out / "fig9.png", dpi=120)
     plt.close(fig)
+
+
+def _inline(text: str) -> str:
+    """Markdown inline markup of our report (code, bold, images) to HTML."""
+    import html
+    import re
+
+    text = html.escape(text, quote=False)
+    text = re.sub(r"!\[([^\]]*)\]\(([^)]+)\)", r'<img alt="\1" src="\2" style="max-width:100%">', text)
+    text = re.sub(r"`([^`]+)`", r"<code>\1</code>", text)
+    return re.sub(r"\*\*([^*]+)\*\*", r"<b>\1</b>", text)
+
+
+def _html(markdown: str) -> str:
+    """A self-contained HTML page of the report (headings, paragraphs, tables, images)."""
+    body, table, para = [], [], []
+
+    def flush_para():
+        if para:
+            body.append("<p>" + _inline(" ".join(para)) + "</p>")
+            para.clear()
+
+    def flush_table():
+        if table:
+            rows = [r for r in table if not set(r.replace("|", "").strip()) <= {"-", " "}]
+            cells = [[c.strip() for c in r.strip().strip("|").split("|")] for r in rows]
+            html_rows = ["<tr>" + "".join(f"<th>{_inline(c)}</th>" for c in cells[0]) + "</tr>"]
+            html_rows += ["<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in r) + "</tr>" for r in cells[1:]]
+            body.append("<table>" + "".join(html_rows) + "</table>")
+            table.clear()
+
+    for line in markdown.splitlines():
+        if line.startswith("|"):
+            flush_para()
+            table.append(line)
+            continue
+        flush_table()
+        if line.startswith("#"):
+            flush_para()
+            level = len(line) - len(line.lstrip("#"))
+            body.append(f"<h{level}>{_inline(line.lstrip('#').strip())}</h{level}>")
+        elif not line.strip():
+            flush_para()
+        else:
+            para.append(line.strip())
+    flush_para()
+    flush_table()
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+             "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 6px;"
+             "font-size:90%;vertical-align:top}th{background:#eee}")
+    return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>stewart-cosim reproduction</title>"
+            f"<style>{style}</style></head><body>" + "\n".join(body) + "</body></html>\n")
 
 
 def _fmt(x, unit="", digits=3):

@@ -19,7 +19,7 @@ def reproduced(default_ssp, tmp_path_factory):
 
 def test_writes_report_figures_and_json(reproduced):
     out, _ = reproduced
-    for name in ("report.md", "results.json", "fig6.png", "fig7.png", "fig8.png", "fig9.png"):
+    for name in ("report.md", "report.html", "results.json", "fig6.png", "fig7.png", "fig8.png", "fig9.png"):
         assert (out / name).stat().st_size > 0, name
     report = (out / "report.md").read_text()
     assert "| paper's claim | our result | agrees? | why not |" in report
