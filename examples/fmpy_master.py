@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
+import os
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -308,4 +309,10 @@ def cli(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(cli())
+    code = cli()
+    # pythonfmu 0.7.0's shared library can corrupt the heap in its destructor at
+    # interpreter exit, after all the work is done (a few percent of processes).
+    # Leave without the teardown, as the stewart-cosim command does.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
