@@ -534,6 +534,26 @@ def _claims(res, dense, w_dense) -> List[dict]:
 
 
 # --------------------------------------------------------------------------- figures and report
+def _save(fig, ax, path: Path, which: str = "major"):
+    import matplotlib.pyplot as plt
+
+    for a in np.atleast_1d(ax):
+        a.grid(True, which=which, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _open_vs_closed(ax, by_key, fig_name: str, title: str):
+    """Payload x of the open and the closed loop of one experiment, in mm."""
+    for case, color in (("open", "tab:blue"), ("closed", "tab:purple")):
+        r = by_key[(fig_name, case)]
+        ax.plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
+    ax.set_ylabel("payload x [mm]")
+    ax.legend()
+    ax.set_title(title)
+
+
 def _figures(out: Path, res, dense, w_dense, by_key):
     import matplotlib
 
@@ -554,37 +574,19 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax[1].set_xlabel("w [rad/s]")
     ax[0].set_title("Fig. 6: base x -> payload x (lines: analytic discrete loop; circles: co-simulation)", fontsize=10)
     ax[0].legend(fontsize=7, ncol=2)
-    for a in ax:
-        a.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig6.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "fig6.png", which="both")
     # Fig. 7
     fig, ax = plt.subplots(2, 1, figsize=(8, 6))
-    for case, color in (("open", "tab:blue"), ("closed", "tab:purple")):
-        r = by_key[("fig7", case)]
-        ax[0].plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
-    ax[0].set_ylabel("payload x [mm]")
+    _open_vs_closed(ax[0], by_key, "fig7", "Fig. 7: base x sine 0.1 mm at 60.6 rad/s")
     ax[0].set_xlabel("t [s]")
-    ax[0].legend()
-    ax[0].set_title("Fig. 7: base x sine 0.1 mm at 60.6 rad/s")
     r = by_key[("fig7", "closed")]
     ax[1].plot(r["time"], r[PAYLOAD_X] * 1e6, color="tab:purple", lw=0.8)
     ax[1].set_ylabel("closed loop payload x [um]")
     ax[1].set_xlabel("t [s]")
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig7.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "fig7.png")
     # Fig. 8
     fig, ax = plt.subplots(3, 1, figsize=(8, 8))
-    for case, color in (("open", "tab:blue"), ("closed", "tab:purple")):
-        r = by_key[("fig8", case)]
-        ax[0].plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
-    ax[0].set_ylabel("payload x [mm]")
-    ax[0].legend()
-    ax[0].set_title("Fig. 8: base x pulse 1 mm, 1 ms at t = 0.1 s (ideal edges)")
+    _open_vs_closed(ax[0], by_key, "fig8", "Fig. 8: base x pulse 1 mm, 1 ms at t = 0.1 s (ideal edges)")
     r = by_key[("fig8", "closed")]
     sel = r["time"] <= 0.4
     ax[1].plot(r["time"][sel], r[PAYLOAD_X][sel] * 1e3, color="tab:purple", lw=0.8)
@@ -596,11 +598,7 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax[2].set_ylabel("leg force [N]")
     ax[2].set_xlabel("t [s]")
     ax[2].legend(fontsize=7, ncol=3)
-    for a in ax:
-        a.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(out / "fig8.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "fig8.png")
     # Fig. 9
     fig, ax = plt.subplots(figsize=(8, 4.5))
     ax.semilogx(w_dense, _db(dense["x1"]), color="tab:purple", lw=1.2, label="model exact (analytic)")
@@ -615,11 +613,8 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax.set_xlabel("w [rad/s]")
     ax.set_ylabel("|x_p / x_b| [dB]")
     ax.set_title("Fig. 9: LADRC 500/500 with model error in B (plant unchanged)")
-    ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "fig9.png", dpi=120)
-    plt.close(fig)
+    _save(fig, ax, out / "fig9.png", which="both")
 
 
 def _inline(text: str) -> str:
