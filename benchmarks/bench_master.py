@@ -569,14 +569,6 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     import faulthandler
-    import os
 
     faulthandler.enable()  # a native crash prints the Python stack
     main()
-    # This process has loaded, run and freed some 150 pythonfmu FMU instances (and numpy inside
-    # them). Once in five full runs its teardown then aborted ("corrupted double-linked list",
-    # exit code -6) after every table had been printed; not reproduced in isolation. Skip the
-    # teardown: everything is closed, flushed and printed by now.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)

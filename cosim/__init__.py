@@ -8,6 +8,9 @@ The master knows FMI and SSP and nothing of Stewart platforms. Entry points:
 - :mod:`cosim.recording` - observers: in-memory, CSV and HDF5 recorders;
 - :mod:`cosim.errors` - the typed exceptions.
 """
+#: the package's version (the one place it is set; ``pyproject.toml`` reads it from here)
+__version__ = "0.2.0"
+
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
 from .master import DEFAULT_STEP_SIZE, SCHEMES, Simulation, simulate_ssp
@@ -15,6 +18,7 @@ from .recording import BusLayout, CSVRecorder, HDF5Recorder, MemoryRecorder, Obs
 from .ssp import read_ssd, read_ssv, validate_ssp, validate_ssd, validate_ssv, write_ssd, write_ssv, pack_ssp
 
 __all__ = [
+    "__version__",
     "simulate_ssp", "Simulation", "DEFAULT_STEP_SIZE", "SCHEMES",
     "Observer", "BusLayout", "MemoryRecorder", "CSVRecorder", "HDF5Recorder",
     "read_ssd", "read_ssv", "write_ssd", "write_ssv", "pack_ssp", "validate_ssd", "validate_ssv", "validate_ssp",

@@ -57,6 +57,7 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from . import __version__
 from .build import FMU_SOURCES, BuildError
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
@@ -90,7 +91,8 @@ EXIT_CODES: List[Tuple[type, int, str, str]] = [
      "Names are component.variable (e.g. plant.payload.pose[1], see fmus/INTERFACE.md); "
      "`stewart-cosim params` lists the parameters."),
     (BuildError, 8, "building an FMU failed",
-     "Building needs the source tree (a clone installed with `pip install -e .`) and pythonfmu 0.7.0."),
+     "Building needs pythonfmu 0.7.0 and a C compiler for the FMUs' binary (without one the build warns and "
+     "keeps pythonfmu's, Python hosts only); see fmus/README.md."),
     (CosimError, 9, "the co-simulation failed", "See the message above."),
 ]
 
@@ -162,22 +164,13 @@ def build_parser() -> argparse.ArgumentParser:
                     "with a MIMO LADRC controller:\nbuild the FMUs, pack, validate and run the SSP system, "
                     "list its parameters, measure frequency responses, reproduce the paper, regression-test.",
         epilog=WORKFLOW + "\n" + EXIT_CODE_HELP)
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", title="commands")
     for add in COMMANDS:
         add(sub)
     for name in COMMAND_MODULES:
         importlib.import_module(name).add_parser(sub)
     return parser
-
-
-def _version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("stewart-cosim")
-    except Exception:  # not installed (running from a checkout)
-        return "unknown"
 
 
 # --------------------------------------------------------------------------- shared arguments
@@ -712,7 +705,61 @@ def _cmd_params(args) -> int:
 
 
 # --------------------------------------------------------------------------- main
-COMMANDS.extend([_add_build, _add_run, _add_validate, _add_params])
+# --------------------------------------------------------------------------- target-env
+def _add_target_env(sub) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "target-env", help="prepare a Python for the FMUs on a machine that runs them from a non-Python host",
+        formatter_class=_Formatter,
+        description=textwrap.dedent("""\
+            Prepare the Python that the FMUs start in a host without Python (a C or C++ tool):
+            create a virtual environment in DIR from --python (default: this interpreter), install
+            the FMUs' run-time packages (numpy, scipy) into it, and point the given FMUs at it
+            (their resources/pyfmu.cfg). FMUs not given can use it through the environment variable
+            STEWART_COSIM_PYTHON=DIR/bin/python. The Python needs a shared libpython (python.org
+            and pyenv builds with --enable-shared, Debian's libpython3.X package).
+
+            examples:
+              stewart-cosim target-env /opt/stewart-python --fmu build/fmus/*.fmu
+              stewart-cosim target-env ~/fmu-python --python /usr/bin/python3.11"""),
+        epilog=EXIT_CODE_HELP)
+    p.add_argument("dir", metavar="DIR", help="folder of the virtual environment (created if missing)")
+    p.add_argument("--python", default=sys.executable, help="interpreter to base it on (default: %(default)s)")
+    p.add_argument("--fmu", nargs="*", default=[], metavar="FMU", help="FMUs to point at DIR/bin/python")
+    p.set_defaults(func=_cmd_target_env)
+    return p
+
+
+def _cmd_target_env(args) -> int:
+    import subprocess
+
+    from .build import RUNTIME_REQUIREMENTS, python_record, retarget_fmu
+
+    target = Path(args.dir).resolve()
+    exe = target / ("Scripts/python.exe" if sys.platform == "win32" else "bin/python")
+    if not exe.exists():
+        _say(f"creating {target} from {args.python}")
+        done = subprocess.run([args.python, "-m", "venv", str(target)], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise UsageError(f"cannot create a venv in {target} with {args.python}: {done.stderr.strip()[-800:]}")
+    _say(f"installing {', '.join(RUNTIME_REQUIREMENTS)} into {target}")
+    done = subprocess.run([str(exe), "-m", "pip", "install", "--quiet", *RUNTIME_REQUIREMENTS],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise UsageError(f"pip could not install {', '.join(RUNTIME_REQUIREMENTS)} into {target}:\n"
+                         f"{done.stderr.strip()[-1500:]}")
+    record = python_record(exe)
+    if not record.get("python.libpython"):
+        raise UsageError(f"{args.python} has no shared libpython, so a host without Python cannot load it; "
+                         "use a Python built with --enable-shared (or install Debian's libpython3.X)")
+    for fmu in args.fmu:
+        retarget_fmu(fmu, exe)
+        _say(f"retargeted  {_rel(fmu)}")
+    _say(f"ready: {exe} (Python {record['python.version']}, {record['python.libpython']})")
+    _say(f"for other FMUs built by stewart-cosim: export STEWART_COSIM_PYTHON={exe}")
+    return EXIT_OK
+
+
+COMMANDS.extend([_add_build, _add_run, _add_validate, _add_params, _add_target_env])
 
 
 def _exit_code(error: BaseException) -> Tuple[int, str, str]:
@@ -764,24 +811,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     -------
     int
         The exit code (see :data:`EXIT_CODES` and ``stewart-cosim --help``).
-
-    Notes
-    -----
-    Called without ``argv`` (the console script), the process ends here with
-    :func:`os._exit` after flushing its output: pythonfmu 0.7.0's library
-    destructor reads freed memory at interpreter exit and now and then aborts a
-    process that has loaded its FMUs ("corrupted double-linked list", exit status
-    134 after a successful run). Called with ``argv`` (tests, scripts), it returns.
     """
-    if argv is not None:
-        return _main(list(argv))
-    code = _main(sys.argv[1:])
-    try:
-        sys.stdout.flush()
-        sys.stderr.flush()
-    finally:
-        logging.shutdown()
-        os._exit(code)
+    return _main(list(sys.argv[1:] if argv is None else argv))
 
 
 def _main(argv: List[str]) -> int:

@@ -74,10 +74,11 @@ class FMICallError(CosimError):
 
     Notes
     -----
-    pythonfmu 0.7.0 maps every Python exception raised inside a slave to
-    ``fmi2Fatal`` and a ``do_step`` returning ``False`` to ``fmi2Discard``; its log
-    messages only reach the master when the instance was created with
-    ``loggingOn=fmi2True`` (the master always does so).
+    The project's FMUs (the FMI layer in ``fmus/pyfmu``) map a Python exception
+    raised inside a slave to ``fmi2Error`` (``fmi2Fatal`` if it asks for it) and a
+    ``do_step`` returning ``False`` to ``fmi2Discard``, with the message in the log.
+    pythonfmu's own binary maps every exception to ``fmi2Fatal`` and forwards
+    messages only with ``loggingOn=fmi2True`` (the master always sets it).
     """
 
     def __init__(
@@ -127,8 +128,8 @@ class FMICallError(CosimError):
             what = ("The FMU discarded the step (e.g. a non-finite input or a diverging state): check the "
                     "inputs and parameters near this time, or try a smaller step size.")
         elif self.status == 4:
-            what = ("The FMU failed fatally (pythonfmu reports every Python exception this way; the "
-                    "exception is in the log above); the instance gets no further FMI calls.")
+            what = ("The FMU failed fatally (the reason is in the log above); the instance gets no further "
+                    "FMI calls but fmi2FreeInstance.")
         else:
             what = "The FMU reported an error; see its log above."
         return "What to do: " + what + " Results recorded so far are in the exception's .result."

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import csv
 import glob
-import os
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -309,10 +308,4 @@ def cli(argv=None):
 
 
 if __name__ == "__main__":
-    code = cli()
-    # pythonfmu 0.7.0's shared library can corrupt the heap in its destructor at
-    # interpreter exit, after all the work is done (a few percent of processes).
-    # Leave without the teardown, as the stewart-cosim command does.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    sys.exit(cli())

@@ -45,28 +45,3 @@ def default_ssp(tmp_path_factory):
     from cosim.system import default_ssp as pack
 
     return pack(tmp_path_factory.mktemp("system"))
-
-
-# --------------------------------------------------------------------------- process exit
-# pythonfmu 0.7.0's shared library can corrupt the heap in its destructor at interpreter
-# exit, after every test has run (valgrind: reads of freed memory in the library
-# destructor; seen as "corrupted double-linked list", exit status 134, in a few
-# percent of processes that loaded pythonfmu FMUs). The test outcome is decided by
-# then; so that a crash in that teardown cannot turn a green run red (or hide a red
-# one), the process leaves with pytest's own exit status as soon as pytest is done.
-# The `stewart-cosim` CLI does the same (cosim.cli.main).
-import os as _os
-import sys as _sys
-
-
-def pytest_sessionfinish(session, exitstatus):
-    session.config._stewart_exit_status = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    status = getattr(config, "_stewart_exit_status", None)
-    if status is not None:
-        _sys.stdout.flush()
-        _sys.stderr.flush()
-        _os._exit(status)

@@ -291,8 +291,26 @@ class ArraySlave(Fmi2Slave):
         err = self.step(current_time, step_size)
         if err is None:
             return True
-        self.log(err, status=Fmi2Status.error, category="logStatusError")
+        # False: the FMI layer returns fmi2Discard (the step is refused, the run can end cleanly)
+        self.log(err, status=Fmi2Status.discard, category="logStatusDiscard")
         return False
+
+    def _pyfmu_real_access(self):
+        """In-place access to the Real values for the project's FMI layer (``fmus/pyfmu``).
+
+        Returns ``(values, address, length, positions, settable)``: the float64 array
+        ``self.values``, its data address and length, the position of each value
+        reference's value in it (-1: not a Real) and whether the layer may write it in
+        place (inputs: ``set_real`` does nothing else for them). The layer then reads
+        Reals in step mode and writes inputs without calling into Python, with the
+        same values ``get_real``/``set_real`` would give. ``self.values`` is never
+        rebound after :meth:`finalize` (state restore writes into it), so the address
+        stays valid while the layer holds the array.
+        """
+        v = self.values
+        assert v.dtype == np.float64 and v.flags["C_CONTIGUOUS"] and v.flags["WRITEABLE"]
+        settable = [var.causality == Fmi2Causality.input and self._pos[vr] >= 0 for vr, var in self.vars.items()]
+        return v, v.ctypes.data, int(v.size), list(self._pos), settable
 
     # ------------------------------------------------------------------ hooks
     def initialize(self):
@@ -313,13 +331,16 @@ class ArraySlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ refusals
     def refuse(self, err: Exception):
-        """Refuse to initialise (or go on) by raising ``err``; pythonfmu reports it as fmi2Fatal.
+        """Refuse to initialise (or go on) by raising ``err``.
 
         Put the parameter, its value and the valid range in the exception text:
         pythonfmu logs the exception's repr. (Logging in the same callback before
         raising makes pythonfmu 0.7.0 report "unknown error" instead.)
 
-        It also compensates a pythonfmu 0.7.0 bug: on an exception from a Python
+        Under the project's FMI layer (``fmus/pyfmu``, the binary ``stewart-cosim build``
+        compiles) the exception becomes fmi2Error with its text in the log. Under
+        pythonfmu's own binary (a build without a C compiler) it is fmi2Fatal, and this
+        method also compensates a pythonfmu 0.7.0 bug: on an exception from a Python
         callback, its C++ layer (``PySlaveInstance::handle_py_exception`` ->
         ``cleanPyObject``) drops its references to the slave instance, its log queue
         and the slave class, and ``fmi2FreeInstance`` drops them a second time; the
@@ -328,9 +349,17 @@ class ArraySlave(Fmi2Slave):
         each, taken just before raising, balances the counts when the importer frees
         the instance, and only leaks the instance if it does not.
         """
-        for obj in (self, self.log_queue, type(self)):
-            ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
+        if not self._hosted_by_pyfmu():
+            for obj in (self, self.log_queue, type(self)):
+                ctypes.pythonapi.Py_IncRef(ctypes.py_object(obj))
         raise err
+
+    def _hosted_by_pyfmu(self) -> bool:
+        """True when the FMU's binary is the project's FMI layer (``fmus/pyfmu``), which
+        releases nothing twice, rather than pythonfmu's (a build without a C compiler)."""
+        import os
+
+        return bool(self.resources) and os.path.exists(os.path.join(self.resources, "pyfmu.cfg"))
 
     # ------------------------------------------------------------------ helpers
     def first_nonfinite(self, s: slice) -> Optional[str]:

@@ -189,7 +189,7 @@ class StewartPlatform(ArraySlave):
     def _step_error(self, t, h):
         bad = self.first_nonfinite(self.u_slice)
         if bad is not None:
-            return (f"input {bad} = {self.values[self.vr(bad)]!r} is not finite in the step from t = {t:.6g} s; "
+            return (f"input {bad} = {float(self.values[self.pos(bad)])!r} is not finite in the step from t = {t:.6g} s; "
                     "every input must be a finite number")
         return (f"the payload state diverged in the step from t = {t:.6g} s to {t + h:.6g} s "
                 f"(displacement beyond the shortest leg length, {self.limit2 ** 0.5:.3g} m); "

@@ -31,7 +31,7 @@ from stewart_model.parameter_table import B_PARAMETERS, INERTIA_PARAMETERS
 
 pytestmark = pytest.mark.fmu
 H = 5e-4
-DISCARD, FATAL = 2, 4  # fmi2Status
+DISCARD, ERROR = 2, 3  # fmi2Status
 
 POSE_IN = [f"payload.pose[{i}]" for i in range(1, 7)]
 REF = [f"reference[{i}]" for i in range(1, 7)]
@@ -556,13 +556,13 @@ BAD_PARAMETERS = [
 
 @pytest.mark.parametrize("values, fragments", BAD_PARAMETERS)
 def test_bad_parameters_are_refused_at_initialization(ctrl_md, ctrl_dir, values, fragments):
-    """fmi2Fatal from exitInitializationMode (pythonfmu maps the exception), with an error message
-    naming the parameter, its value and the valid range."""
+    """fmi2Error from exitInitializationMode (the FMI layer maps the slave's exception), with an error
+    message naming the parameter, its value and the valid range."""
     s = Slave(ctrl_md, ctrl_dir, "ctrl", values)
     with pytest.raises(FMICallException) as e:
         s.f.exitInitializationMode()
-    assert e.value.status == FATAL
-    s.f.freeInstance()  # the only call FMI allows after fmi2Fatal (safe: see the next test)
+    assert e.value.status == ERROR
+    s.f.freeInstance()  # after fmi2Error: fmi2Reset or fmi2FreeInstance (safe: see the next test)
     for frag in fragments:
         assert frag in s.text, f"{frag!r} not in the log:\n{s.text}"
 
@@ -592,19 +592,18 @@ def run(omega_o):
     f.freeInstance()
 
 for k in range(20):
-    run(0.0)        # refused: fmi2Fatal, then fmi2FreeInstance
+    run(0.0)        # refused: fmi2Error, then fmi2FreeInstance
     gc.collect()
 run(500.0)          # and a good instance still runs
 gc.collect()
 print("healthy", flush=True)
-os._exit(0)         # no interpreter finalization (as in test_excitation_fmu.py)
 """
 
 
 def test_refusals_leave_the_host_process_healthy(ctrl_fmu, tmp_path):
-    """pythonfmu 0.7.0 over-releases the slave after an exception (its destructor, run by
-    fmi2FreeInstance, releases it again); the adapter compensates. In a child process: without the
-    compensation 20 refusals crash the interpreter."""
+    """20 refusals then a good run in one plain fmpy process, which then exits normally (no exit
+    trick): status 0. (pythonfmu 0.7.0's binary over-released the slave after an exception and
+    corrupted the heap at exit; the project's FMI layer does neither.)"""
     import subprocess
     import sys
 

@@ -307,7 +307,7 @@ def test_bad_parameter_is_refused_with_its_name_in_the_log(md, unzipped, case):
     s.f.enterInitializationMode()
     with pytest.raises(FMICallException) as e:
         s.f.exitInitializationMode()
-    assert e.value.status == 4  # fmi2Fatal: pythonfmu 0.7.0 maps every exception to it (INTERFACE.md)
+    assert e.value.status == 3  # fmi2Error: the FMI layer maps the slave's exception (INTERFACE.md)
     s.f.freeInstance()
     text = "\n".join(s.log)
     assert f"parameter {name} = {value} is invalid: must" in text, text
@@ -337,21 +337,19 @@ def run(axis):
     f.freeInstance()
 
 for k in range(20):
-    run(9)          # refused: fmi2Fatal, then fmi2FreeInstance
+    run(9)          # refused: fmi2Error, then fmi2FreeInstance
     gc.collect()
 run(1)              # and a good instance still runs
 gc.collect()
 print("healthy", flush=True)
-# leave without interpreter finalization: a rare abort at process exit (pythonfmu's
-# interpreter-state thread) is a separate issue from the one tested here
-os._exit(0)
 """
 
 
 def test_refusals_leave_the_host_process_healthy(fmu, tmp_path):
-    """pythonfmu 0.7.0 over-releases the slave after an exception; BaseExcitation compensates.
+    """20 refusals then a good run in one plain fmpy process that exits normally: status 0.
 
-    Run in a child process: without the compensation this crashes the interpreter.
+    (pythonfmu 0.7.0's binary over-released the slave after an exception and corrupted the
+    heap at exit; the project's FMI layer does neither.)
     """
     import subprocess
     import sys

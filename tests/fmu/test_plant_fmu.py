@@ -244,7 +244,7 @@ def test_nan_input_ends_the_step_with_discard_and_names_it(plant_fmu, md):
     f.terminate()  # still allowed after Discard
     f.freeInstance()
     text = "\n".join(messages)
-    assert "base.velocity[3]" in text and "t = 0.0005" in text, text
+    assert "input base.velocity[3] = nan is not finite" in text and "t = 0.0005" in text, text
 
 
 def test_runs_alone_under_fmpy_simulate_fmu_with_an_input_table(plant_fmu):

@@ -1,6 +1,6 @@
 """Helpers of the master tests: build fake-slave FMUs, post-process units, write test SSPs.
 
-The fake slaves in ``slaves/`` are tiny pythonfmu FMUs (a time source, a gain, an
+The fake slaves in ``slaves/`` are tiny pythonfmu slaves with the project's FMI binary (a time source, a gain, an
 integrator, a faulty slave, one with Integer/Boolean/String variables). They are
 built in one subprocess (so the test process does not import the slave modules
 before the FMUs do). :func:`add_units` post-processes a model description to
@@ -40,12 +40,17 @@ _BUILD = (
 
 
 def build_fmus(scripts: Iterable[Path], dest: Path) -> None:
-    """Build pythonfmu FMUs from slave scripts in one subprocess."""
+    """Build pythonfmu FMUs from slave scripts in one subprocess, then give them the project's
+    FMI binary (:func:`cosim.build.attach_pyfmu`), as ``stewart-cosim build`` does."""
+    from cosim.build import attach_pyfmu
+
     dest.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run([sys.executable, "-c", _BUILD, str(dest), *map(str, scripts)],
                           capture_output=True, text=True)
     if proc.returncode != 0:
         raise RuntimeError(f"building the fake FMUs failed:\n{proc.stdout}\n{proc.stderr}")
+    for fmu in sorted(dest.glob("*.fmu")):
+        assert attach_pyfmu(fmu, strict=True), fmu
 
 
 def add_units(fmu: Path, out: Path, units: Mapping[str, str], definitions: Mapping[str, dict]) -> Path:

@@ -1,8 +1,8 @@
 """A failing FMU: typed error with context, partial results kept, legal FMI cleanup.
 
-pythonfmu 0.7.0 turns a Python exception in a slave into fmi2Fatal and a
-``do_step`` returning False into fmi2Discard; its log messages reach the master
-only because the master instantiates with ``loggingOn``.
+The fake slaves run under the project's FMI layer (``fmus/pyfmu``): a Python
+exception is fmi2Error, or fmi2Fatal when it asks for it (``fmi2_status = 4``), and a
+``do_step`` returning False is fmi2Discard; log messages are forwarded with their status.
 """
 from __future__ import annotations
 
@@ -51,10 +51,10 @@ class TestFatal:
         with pytest.raises(FMICallError):
             sim.advance(10)
         by_name = {i.name: i for i in sim._instances}
-        # after fmi2Fatal no further call to that instance: not even fmi2FreeInstance, which in
-        # pythonfmu 0.7.0 double-releases Python objects (a later segfault in the garbage collector)
-        assert by_name["faulty"].lifecycle[-1] == "fmi2ExitInitializationMode"
-        assert by_name["faulty"].state == "abandoned"
+        # after fmi2Fatal no further call to that instance but fmi2FreeInstance (the master leaves
+        # pythonfmu-binary FMUs allocated instead: their free double-releases Python objects)
+        assert by_name["faulty"].lifecycle[-2:] == ["fmi2ExitInitializationMode", "fmi2FreeInstance"]
+        assert by_name["faulty"].state == "freed"
         # the other FMUs are terminated and freed
         for other in ("src", "gain"):
             assert by_name[other].lifecycle[-2:] == ["fmi2Terminate", "fmi2FreeInstance"]

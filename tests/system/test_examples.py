@@ -77,7 +77,7 @@ class TestFmpyMaster:
 
         with pytest.raises(FMICallException) as info:
             fmpy_master.main(default_system.fmu_paths, stop_time=0.01, start_values={"controller.omega_o": -1.0})
-        assert info.value.status == 4  # pythonfmu: fmi2Fatal for any Python exception
+        assert info.value.status == 3  # fmi2Error: the FMI layer reports the slave's exception
         # the FMU's log message: printed by FMPy's default logger, or, once cosim has run in
         # this process, routed by FMPy's process-wide logger proxy to cosim's "cosim.fmu" logger
         assert "omega_o = -1.0 is invalid" in capfd.readouterr().out + caplog.text

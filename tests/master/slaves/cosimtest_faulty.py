@@ -1,11 +1,16 @@
 """Fake slave that fails on purpose.
 
-``y = u`` (held over the step). From ``fail_time`` on doStep raises (pythonfmu
-returns fmi2Fatal); from ``discard_time`` on it logs an error and returns False
-(fmi2Discard); with ``fail_in_init`` it refuses exitInitializationMode (fmi2Fatal).
+``y = u`` (held over the step). From ``fail_time`` on doStep raises an exception
+that asks for fmi2Fatal (``fmi2_status = 4``, honoured by the project's FMI layer);
+from ``discard_time`` on it logs an error and returns False (fmi2Discard); with
+``fail_in_init`` it refuses exitInitializationMode (an exception: fmi2Error).
 """
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Boolean, Real
 from pythonfmu.enums import Fmi2Status
+
+
+class SimulatedCrash(RuntimeError):
+    fmi2_status = 4  # fmi2Fatal: the instance is beyond repair
 
 
 class CosimTestFaulty(Fmi2Slave):
@@ -29,14 +34,12 @@ class CosimTestFaulty(Fmi2Slave):
         self.log(f"initializing with fail_time={self.fail_time}, discard_time={self.discard_time}")
 
     def exit_initialization_mode(self):
-        # no self.log() in this call: pythonfmu 0.7.0 loses the exception text ("unknown error")
-        # when a message was queued in the same call before the raise
         if self.fail_in_init:
             raise ValueError("parameter fail_in_init=true refused (valid range: false)")
 
     def do_step(self, current_time, step_size):
         if current_time >= self.fail_time - 1e-12:
-            raise RuntimeError(f"simulated crash at t={current_time}")
+            raise SimulatedCrash(f"simulated crash at t={current_time}")
         if current_time >= self.discard_time - 1e-12:
             self.log(f"input u={self.u} rejected at t={current_time}", Fmi2Status.error)
             return False
