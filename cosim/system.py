@@ -13,15 +13,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, Optional, Tuple, Union
 
-from .build import FMU_SOURCES, SOURCE_ROOT, build_all
+from .build import FMU_SOURCES, build_all
 from .errors import SSPError
 from .ssp import DEFAULT_SSD, pack_ssp, read_ssd
+from .tree import TREE_ROOT
 
 __all__ = ["SSP_SOURCE", "DEFAULT_BUILD", "PACKAGE_NAME", "RunnableSSP", "default_ssp", "pack_folder",
            "runnable_ssp", "is_buildable_source"]
 
-#: the default system's SSP folder in the source tree
-SSP_SOURCE = SOURCE_ROOT / "ssp"
+#: the default system's SSP folder (the clone's ``ssp/``, or the installed package's copy; see :mod:`cosim.tree`)
+SSP_SOURCE = TREE_ROOT / "ssp"
 #: where built files go by default
 DEFAULT_BUILD = Path("build")
 PACKAGE_NAME = "StewartIsolation.ssp"

@@ -201,7 +201,7 @@ def add_regress(sub) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter)
     add_system_arguments(p)
     p.add_argument("--reference", default=str(REFERENCE_DIR), metavar="DIR",
-                   help="reference folder (default: the repository's tests/data/reference)")
+                   help="reference folder (default: the package's regression references)")
     p.add_argument("--scenario", action="append", choices=list(SCENARIOS), help="run only these (repeatable)")
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report")
     p.add_argument("--update", action="store_true", help="regenerate the references instead of comparing")
@@ -214,9 +214,15 @@ def add_regress(sub) -> argparse.ArgumentParser:
 
 
 def _regress(args) -> int:
+    from ..tree import FROM_CLONE
     from . import regress
     from .reproduce import _git_commit
 
+    if args.update and not FROM_CLONE and Path(args.reference).resolve() == regress.REFERENCE_DIR.resolve():
+        print(f"refusing --update into the installed package's references ({regress.REFERENCE_DIR}): give "
+              "--reference DIR for a folder of your own, or regenerate them in a clone (`pip install -e .`)",
+              file=sys.stderr)
+        return 2
     runnable, start_values = _system(args)
     names = args.scenario or list(regress.SCENARIOS)
     cluster = _cluster(args)

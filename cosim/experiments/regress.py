@@ -28,12 +28,13 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from ..build import SOURCE_ROOT
+from ..tree import TREE_ROOT
 
 __all__ = ["SCENARIOS", "REFERENCE_DIR", "Band", "SignalCheck", "ScenarioResult", "run_scenarios", "compare",
            "update_references", "write_junit", "table", "run_scenario"]
 
-REFERENCE_DIR = SOURCE_ROOT / "tests" / "data" / "reference"
+#: the package's regression references (the clone's ``tests/data/reference``, or the installed copy)
+REFERENCE_DIR = TREE_ROOT / "tests" / "data" / "reference"
 
 POSES = [f"plant.payload.pose[{i}]" for i in range(1, 7)]
 FORCES = [f"controller.leg.force[{i}]" for i in range(1, 7)]
@@ -222,8 +223,12 @@ def run_scenarios(ssp, reference_dir: Path = REFERENCE_DIR, names: Sequence[str]
 
 
 def update_references(ssp, reference_dir: Path = REFERENCE_DIR, names: Sequence[str] = tuple(SCENARIOS),
-                      commit: str = "unknown", cluster=None) -> List[Path]:
-    """Regenerate the references and their README's provenance."""
+                      commit: Optional[str] = "unknown", cluster=None) -> List[Path]:
+    """Regenerate the references and their README's provenance.
+
+    ``commit`` is the clone's git commit, or ``None`` when run from an installed package
+    (the README then names the package's version).
+    """
     reference_dir = Path(reference_dir)
     reference_dir.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -235,12 +240,14 @@ def update_references(ssp, reference_dir: Path = REFERENCE_DIR, names: Sequence[
     return paths
 
 
-def _write_readme(reference_dir: Path, commit: str):
+def _write_readme(reference_dir: Path, commit: Optional[str]):
+    from .reproduce import _code_label
+
     today = datetime.date.today().isoformat()
     lines = ["# Regression references", "",
              "Produced by `stewart-cosim regress --update` (module `cosim.experiments.regress`) on the default system",
              "(`ssp/` packed with the FMUs built from the same commit), Gauss-Seidel at 2 kHz.", "",
-             f"Provenance: commit `{commit}`, {today}.", "",
+             f"Provenance: {_code_label(commit)}, {today}.", "",
              "| file | scenario | compared within |", "|---|---|---|"]
     for sc in SCENARIOS.values():
         b = sc.band

@@ -20,8 +20,10 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
+from .. import __version__
 from ..analysis import FRFPoint, _SineJob, parallel_map
 from ..metrics import fit_sine, peak, settling_time
+from ..tree import FROM_CLONE, TREE_ROOT
 from .analytic import AnalyticSystem
 from .paper import BASE_X, COMMANDS, FIG6, FIG7, FIG8, FIG8_EDGES, FIG8_FINE_STEP, FIG8_FINE_STOP, FIG9, FORCES, \
     PAYLOAD_X, TUNINGS, Curve, fig6_frequencies
@@ -82,15 +84,28 @@ def _db(x):
         return 20.0 * np.log10(np.abs(x))
 
 
-def _git_commit() -> str:
-    try:
-        from ..build import SOURCE_ROOT
+def _git_commit() -> Optional[str]:
+    """The clone's commit (``+changes`` if its work tree differs), ``"unknown"`` if git cannot tell, or
+    ``None`` for an installed package.
 
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=SOURCE_ROOT, capture_output=True, text=True)
-        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=SOURCE_ROOT, capture_output=True, text=True)
+    git runs only in a clone (:data:`cosim.tree.FROM_CLONE`): an installed package's tree may lie inside
+    some other repository (a virtual environment in a project folder), whose commit says nothing of ours.
+    """
+    if not FROM_CLONE:
+        return None
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=TREE_ROOT, capture_output=True, text=True)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=TREE_ROOT, capture_output=True, text=True)
         return out.stdout.strip() + ("+changes" if dirty.stdout.strip() else "") if out.returncode == 0 else "unknown"
     except OSError:
         return "unknown"
+
+
+def _code_label(commit: Optional[str], version: str = __version__) -> str:
+    """Which code produced a result, for reports: the version, and the commit when run from a clone."""
+    if commit is None:
+        return f"stewart-cosim {version} (installed package, no git commit)"
+    return f"stewart-cosim {version}, commit `{commit}`"
 
 
 def _refined_peaks(loop, w_dense, T):
@@ -216,7 +231,8 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     # ---------------- assemble
     t = time.perf_counter()
     res: Dict[str, Any] = {"provenance": {
-        "commit": _git_commit(), "ssp": ssp, "python": _platform.python_version(), "machine": _platform.platform(),
+        "version": __version__, "commit": _git_commit(), "ssp": ssp, "python": _platform.python_version(),
+        "machine": _platform.platform(),
         "settings": {"points": s.points, "amplitude_m": s.amplitude, "cluster": str(s.cluster)}}}
     fig6 = {"curves": {}}
     crosscheck = {}
@@ -683,10 +699,11 @@ def _report(res) -> str:
     L = []
     p = res["provenance"]
     L.append("# Reproduction of the paper's section 4 through the co-simulation\n")
-    L.append(f"Commit `{p['commit']}`, Python {p['python']}, {p['machine']}. System: `{p['ssp']}`. Every curve "
-             "point and time history below is a co-simulation of the FMUs through our master at 2 kHz "
-             "(Gauss-Seidel, plant then controller, the excitation last); lines in the figures are the analytic "
-             "discrete loop (the linearised plant with the same holds, closed with the exact discrete LADRC).\n")
+    L.append(f"{_code_label(p['commit'], p['version'])}, Python {p['python']}, {p['machine']}. "
+             f"System: `{p['ssp']}`. Every curve point and time history below is a co-simulation of the FMUs "
+             "through our master at 2 kHz (Gauss-Seidel, plant then controller, the excitation last); lines in the "
+             "figures are the analytic discrete loop (the linearised plant with the same holds, closed with the "
+             "exact discrete LADRC).\n")
     L.append("## Paper's claims\n")
     L.append("| paper's claim | our result | agrees? | why not |")
     L.append("|---|---|---|---|")
