@@ -3,7 +3,9 @@
 1. ``bench_fmus.py``   - cost of one doStep of each FMU against an empty pythonfmu FMU;
 2. ``bench_master.py`` - our master against a naive FMPy loop, ``fmpy.ssp``, libcosimpy and
    ecospy, on two trivial FMUs and on the default system;
-3. ``bench_memory.py`` - peak memory of long runs of the default system with each recorder.
+3. ``bench_memory.py`` - peak memory of long runs of the default system with each recorder;
+4. ``bench_anyhost.py`` - each FMU's calls from a C host and from fmpy, with the project's FMI
+   binary and pythonfmu's, and how often a plain fmpy script crashes at exit with each.
 
 Each runs in its own process (with this interpreter). ``--quick`` uses fewer steps and
 repetitions (about 1.5 min in all instead of 8-12 min on 2 vCPUs). The optional
@@ -28,6 +30,7 @@ QUICK = {
     "bench_fmus.py": ["--steps", "4000", "--repeat", "2"],
     "bench_master.py": ["--quick"],
     "bench_memory.py": ["--quick"],
+    "bench_anyhost.py": ["--quick"],
 }
 
 

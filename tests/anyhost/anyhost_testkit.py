@@ -1,0 +1,233 @@
+"""Helpers of the any-host tests: the C host's runs, its input and output files, the fmpy reference.
+
+``tests/hosts/fmi2_host.c`` is told everything on its command line (it reads no
+model description): :class:`HostFMU` holds what it is told about an FMU,
+:func:`parameter_args` turns parameters into its ``--set*`` options,
+:func:`write_input_csv` and :func:`read_output_csv` are its file formats, and
+:func:`fmpy_replay` makes fmpy's ``FMU2Slave`` go through the very calling sequence of
+its ``replay`` mode, so that both must give the same doubles.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import sysconfig
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+HOST_SOURCE = REPO / "tests" / "hosts" / "fmi2_host.c"
+
+#: component name in the default system -> model identifier
+COMPONENTS = {"plant": "StewartPlatform", "controller": "LADRC", "excitation": "BaseExcitation"}
+#: the communication step of the closed loop and of every replay [s]
+STEP = 5e-4
+#: the parameter set of the closed-loop run that records the FMUs' inputs
+PARAMETER_SET = "ladrc_500_500"
+#: its length: 1 s at 2 kHz
+LOOP_STEPS = 2000
+
+#: development aid (see conftest.py): the libpython to preload into the host's children
+PRELOAD_VARIABLE = "STEWART_ANYHOST_PRELOAD"
+
+#: (FMI type, value reference, value), in the order the master applies them
+Parameter = Tuple[str, int, Any]
+
+
+def step_time(k: int) -> float:
+    """t_k as the host computes it: ``(double)k * h``."""
+    return float(k) * STEP
+
+
+def child_env() -> Dict[str, str]:
+    """The host's environment: empty, unless the development aid is switched on."""
+    preload = os.environ.get(PRELOAD_VARIABLE)
+    if not preload:
+        return {}
+    return {"LD_PRELOAD": preload, "PYTHONHOME": sys.base_prefix,
+            "PYTHONPATH": sysconfig.get_paths()["purelib"]}
+
+
+@dataclass(frozen=True)
+class HostRun:
+    """One run of the C host: what it was asked and what it said."""
+
+    argv: Tuple[str, ...]
+    returncode: int
+    stdout: str
+    stderr: str
+    env: Dict[str, str] = field(default_factory=dict)
+
+    def describe(self, limit: int = 6000) -> str:
+        """The command, environment, exit status, stdout and (the end of) stderr, for assertion messages."""
+        cmd = " ".join(self.argv)
+        if len(cmd) > 800:
+            cmd = cmd[:400] + " ... " + cmd[-400:]
+        err = self.stderr if len(self.stderr) <= limit else "...\n" + self.stderr[-limit:]
+        status: Any = self.returncode
+        if status < 0:
+            status = f"{status} (killed by signal {-status})"
+        elif status == 134:
+            status = "134 (SIGABRT)"
+        return (f"\n  command: {cmd}\n  environment: {self.env or '{} (empty)'}\n  exit status: {status}"
+                f"\n  stdout: {self.stdout.strip()[-2000:] or '(empty)'}\n  stderr:\n{err.rstrip() or '(empty)'}")
+
+
+@dataclass(frozen=True)
+class HostFMU:
+    """An extracted FMU and what the C host is told about it on its command line."""
+
+    component: str  #: component name in the default system
+    directory: Path  #: the extracted FMU
+    model_identifier: str
+    guid: str
+    variables: Dict[str, Any]  #: name -> fmpy ModelVariable
+
+    @property
+    def spec(self) -> str:
+        """``DIR:MODEL_ID:GUID``, as the host's ``cycles`` mode takes an FMU."""
+        return f"{self.directory}:{self.model_identifier}:{self.guid}"
+
+    @property
+    def replay_args(self) -> List[str]:
+        """``FMU_DIR MODEL_ID GUID``, as the host's ``replay`` and ``time`` modes take an FMU."""
+        return [str(self.directory), self.model_identifier, self.guid]
+
+    def vr(self, name: str) -> int:
+        return self.variables[name].valueReference
+
+    def names(self, causality: str) -> List[str]:
+        """Real variables of a causality, in value-reference order."""
+        vs = [v for v in self.variables.values() if v.causality == causality and v.type == "Real"]
+        return [v.name for v in sorted(vs, key=lambda v: v.valueReference)]
+
+    @property
+    def outputs(self) -> List[str]:
+        return self.names("output")
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """The default system run closed loop by our master, and how it is wired."""
+
+    result: np.ndarray  #: structured array, every output, rows t_0 .. t_N
+    order: List[str]  #: Gauss-Seidel stepping order
+    links: List[Tuple[str, str, str, str]]  #: (source component, output, target component, input)
+    n_steps: int
+
+    def inputs_of(self, component: str) -> Tuple[List[str], np.ndarray]:
+        """The connected inputs of ``component`` and their values before each doStep k, ``(N, n)``.
+
+        In the Gauss-Seidel loop a component steps after the components before it in
+        :attr:`order`: before its step k it is given their outputs after their step k
+        (the recorded row k+1), and the outputs of the later ones after their step
+        k-1 (row k), as the master does.
+        """
+        names, columns = [], []
+        me = self.order.index(component)
+        for src, output, dst, input_ in self.links:
+            if dst != component:
+                continue
+            first = 1 if self.order.index(src) < me else 0
+            names.append(input_)
+            columns.append(self.result[f"{src}.{output}"][first:first + self.n_steps])
+        values = np.column_stack(columns) if columns else np.zeros((self.n_steps, 0))
+        return names, values
+
+    def outputs_of(self, component: str, names: Sequence[str]) -> np.ndarray:
+        """The recorded outputs after each step, rows t_1 .. t_N, ``(N, len(names))``."""
+        return np.column_stack([self.result[f"{component}.{n}"][1:] for n in names])
+
+
+def parameter_args(parameters: Sequence[Parameter], index: Optional[int] = None) -> List[str]:
+    """The host's ``--set*`` options for ``parameters`` (``index``: the cycles mode's ``I:`` prefix).
+
+    Reals are written with ``repr``, which ``strtod`` reads back to the same double.
+    """
+    option = {"Real": "--set", "Integer": "--set-integer", "Boolean": "--set-boolean", "String": "--set-string"}
+    prefix = "" if index is None else f"{index}:"
+    args = []
+    for kind, vr, value in parameters:
+        if kind == "Real":
+            text = repr(float(value))
+        elif kind == "Boolean":
+            text = "true" if value else "false"
+        elif kind == "Integer":
+            text = str(int(value))
+        else:
+            text = str(value)
+        args += [option[kind], f"{prefix}{vr}={text}"]
+    return args
+
+
+def write_input_csv(path: Path, fmu: HostFMU, names: Sequence[str], values: np.ndarray) -> Path:
+    """The replay's input file: ``time,<vr>:<name>,...``, one row per step (t_k, inputs before doStep k)."""
+    with open(path, "w") as f:
+        f.write(",".join(["time"] + [f"{fmu.vr(n)}:{n}" for n in names]) + "\n")
+        for k, row in enumerate(np.asarray(values, dtype=float).tolist()):
+            f.write(",".join([repr(step_time(k))] + [repr(x) for x in row]) + "\n")
+    return path
+
+
+def read_output_csv(path: Path) -> Tuple[List[str], np.ndarray]:
+    """The replay's output file: header fields and the rows as float64 (each ``%.17g`` text read by ``float``)."""
+    lines = Path(path).read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [[float(x) for x in line.split(",")] for line in lines[1:] if line]
+    return header, np.array(rows, dtype=float).reshape(len(rows), len(header))
+
+
+def fmpy_replay(fmu: HostFMU, parameters: Sequence[Parameter], input_names: Sequence[str], inputs: np.ndarray,
+                output_names: Sequence[str]) -> np.ndarray:
+    """Run ``fmu`` under fmpy's ``FMU2Slave`` exactly as the host's ``replay`` mode does; outputs ``(N, m)``.
+
+    fmi2Instantiate (logging on, not visible), the parameters one call each in the
+    given order, fmi2SetupExperiment (start 0, no tolerance, no stop time), enter and
+    exit initialization mode; per step k: fmi2SetReal(inputs row k) if there are any,
+    fmi2DoStep(k*h, h, true), fmi2GetReal(outputs); fmi2Terminate, fmi2FreeInstance.
+    """
+    from fmpy.fmi2 import FMU2Slave
+
+    in_vrs = [fmu.vr(n) for n in input_names]
+    out_vrs = [fmu.vr(n) for n in output_names]
+    rows = np.asarray(inputs, dtype=float).tolist()
+    slave = FMU2Slave(guid=fmu.guid, unzipDirectory=str(fmu.directory), modelIdentifier=fmu.model_identifier,
+                      instanceName=fmu.model_identifier)
+    slave.instantiate(visible=False, loggingOn=True)
+    setters = {"Real": slave.setReal, "Integer": slave.setInteger, "Boolean": slave.setBoolean,
+               "String": slave.setString}
+    ok = False
+    try:
+        for kind, vr, value in parameters:
+            setters[kind]([vr], [value])
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        out = np.empty((len(rows), len(out_vrs)))
+        for k, row in enumerate(rows):
+            if in_vrs:
+                slave.setReal(in_vrs, row)
+            slave.doStep(currentCommunicationPoint=step_time(k), communicationStepSize=STEP)
+            out[k] = slave.getReal(out_vrs)
+        slave.terminate()
+        ok = True
+    finally:
+        if ok:
+            slave.freeInstance()
+    return out
+
+
+def first_differences(got: np.ndarray, expected: np.ndarray, names: Sequence[str],
+                      labels: Tuple[str, str] = ("host", "fmpy"), limit: int = 8) -> str:
+    """Where two arrays of the same shape differ, bitwise: how many, and the first ``limit``."""
+    got, expected = np.ascontiguousarray(got, dtype=float), np.ascontiguousarray(expected, dtype=float)
+    same = got.view(np.uint64) == expected.view(np.uint64)
+    rows, cols = np.nonzero(~same)
+    lines = [f"{len(rows)} of {same.size} values differ"]
+    for r, c in list(zip(rows, cols))[:limit]:
+        lines.append(f"  step {r} ({names[c]}): {labels[0]} {got[r, c]!r}, {labels[1]} {expected[r, c]!r}, "
+                     f"difference {got[r, c] - expected[r, c]!r}")
+    return "\n".join(lines)
