@@ -49,6 +49,8 @@ from .tree import TREE_ROOT as SOURCE_ROOT  # the clone, or the tree installed w
 #: the FMI layer compiled into every FMU, and the interpreter probe it runs
 PYFMU_SOURCE = SOURCE_ROOT / "fmus" / "pyfmu" / "pyfmu_fmi2.c"
 PYFMU_PROBE = SOURCE_ROOT / "fmus" / "pyfmu" / "probe.py"
+#: units a native FMU may use beyond the slaves' (stewart_slavekit.UNIT_DEFINITIONS): base-unit exponents, factor
+UNIT_EXPONENTS = {"mN": ({"kg": 1, "m": 1, "s": -2}, 1e-3)}
 #: what the FMUs' Python needs on a target machine (the slaves import numpy and scipy)
 RUNTIME_REQUIREMENTS = ("numpy>=1.24", "scipy>=1.10")
 
@@ -116,7 +118,10 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
     except CompilerNotFound:
         cc = "no compiler"
     h = hashlib.sha256(f"{pythonfmu.__version__} {__version__} {sys.prefix} {sys.version} {binary} {cc}".encode())
-    for p in src.paths() + [PYFMU_SOURCE, PYFMU_PROBE]:
+    extra = [PYFMU_SOURCE, PYFMU_PROBE]
+    if src.name == "StewartPlatform":  # its nonlinear mode steps in the compiled, generated dynamics
+        extra += [SOURCE_ROOT / "fmus" / "native" / "plant_core.c", SOURCE_ROOT / "fmus" / "native" / "plant_core.h"]
+    for p in src.paths() + extra:
         if not p.exists():
             raise BuildError(
                 f"FMU {src.name}: source {p} does not exist; the package's FMU sources are incomplete "
@@ -181,6 +186,8 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
             raise BuildError(f"FMU {name}: pythonfmu build failed:\n{proc.stderr.strip()[-4000:]}")
     if binary == "pyfmu":
         attach_pyfmu(fmu, cache_dir=out_dir / ".pyfmu")
+    if name == "StewartPlatform":
+        _attach_plant_core(fmu, out_dir / ".plant_core")
     problems = check_fmu(fmu)
     if problems:
         raise BuildError(f"FMU {name} built but fails validation:\n  " + "\n  ".join(problems))
@@ -226,6 +233,24 @@ def build_all(out_dir: Path | str = "build", force: bool = False, names: Sequenc
     """Build every FMU (or ``names``) into ``out_dir/fmus``; return ``{name: path}``."""
     out = Path(out_dir) / "fmus"
     return {n: build_fmu(n, out, force=force, binary=binary) for n in (names or FMU_SOURCES)}
+
+
+def _attach_plant_core(fmu: Path, cache_dir: Path) -> bool:
+    """Put the compiled nonlinear dynamics (generated from the numpy model, ``fmus/native/plant_core.c``)
+    into the plant FMU as ``resources/stewart_plant_core.so``; its nonlinear mode then steps in C.
+    Without a compiler or CasADi the FMU keeps the numpy path (a warning says so)."""
+    from .native import CompileError, CompilerNotFound
+
+    try:
+        from stewart_model.codegen import compile_plant_core
+
+        lib = compile_plant_core(cache_dir)
+    except (CompilerNotFound, CompileError, ImportError) as e:
+        log.warning("FMU StewartPlatform: its nonlinear mode stays in numpy (about 1 ms per step): %s", e)
+        return False
+    ext = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+    _rewrite(fmu, {f"resources/stewart_plant_core{ext}": lib.read_bytes()}, drop=lambda n: False)
+    return True
 
 
 # --------------------------------------------------------------------------- the FMI layer

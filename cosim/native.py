@@ -89,7 +89,8 @@ def _shared_flags() -> List[str]:
 
 
 def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, include_dirs: Sequence[Path] = (),
-                   libraries: Sequence[str] = (), compiler: Optional[Compiler] = None) -> Path:
+                   libraries: Sequence[str] = (), compiler: Optional[Compiler] = None,
+                   defines: Optional[dict] = None) -> Path:
     """Compile C ``sources`` into a shared library ``out_dir/<stem>-<hash>.so`` (cached).
 
     Parameters
@@ -106,6 +107,8 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
         ``-l`` libraries.
     compiler : Compiler, optional
         Default: :func:`find_compiler`.
+    defines : dict, optional
+        Preprocessor macros, ``{name: value}`` (``-Dname=value``).
 
     Returns
     -------
@@ -113,7 +116,8 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
         The library (its name changes with any change of source, flag or compiler).
     """
     cc = compiler or find_compiler()
-    flags = ["-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags()]
+    flags = ["-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags(),
+             *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
     h = hashlib.sha256()
     for part in (cc.name, cc.version, " ".join(flags), " ".join(libraries)):
         h.update(part.encode() + b"\0")

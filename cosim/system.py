@@ -28,16 +28,22 @@ DEFAULT_BUILD = Path("build")
 PACKAGE_NAME = "StewartIsolation.ssp"
 
 
-def pack_folder(folder: Path, out: Path, fmus: Dict[str, Path]) -> Path:
-    """Pack the ``.ssd``/``.ssv`` files of ``folder`` and the FMUs its components name.
+def pack_folder(folder: Path, out: Path, fmus: Dict[str, Path], ssd_name: Optional[str] = None) -> Path:
+    """Pack ``SystemStructure.ssd`` of ``folder`` (and the variant ``ssd_name``, if given), the
+    ``.ssv`` files and the FMUs their components name.
 
     ``fmus`` maps model identifiers (``StewartPlatform``) to built FMU files; a
-    component whose ``source`` is ``resources/<identifier>.fmu`` gets that file.
+    component whose ``source`` is ``resources/<identifier>.fmu`` gets that file. Other
+    ``.ssd`` files of the folder (variants) are not packed, so every SSD in the
+    package finds its FMUs.
     """
     folder = Path(folder)
-    files = {p.relative_to(folder).as_posix(): p for p in folder.rglob("*") if p.suffix in (".ssd", ".ssv")}
-    structure = read_ssd(folder)
-    for comp in structure.system.components:
+    files = {p.relative_to(folder).as_posix(): p for p in folder.rglob("*") if p.suffix == ".ssv"}
+    components = []
+    for ssd in dict.fromkeys([DEFAULT_SSD, ssd_name or DEFAULT_SSD]):
+        files[ssd] = folder / ssd
+        components += read_ssd(folder / ssd).system.components
+    for comp in components:
         member = comp.source
         if (folder / member).exists():
             files[member] = folder / member
@@ -78,9 +84,13 @@ class RunnableSSP:
 
 
 def is_buildable_source(source: str) -> bool:
-    """True for a component source ``resources/<ModelIdentifier>.fmu`` naming one of this project's FMUs."""
+    """True for a component source ``resources/<ModelIdentifier>.fmu`` naming one of this project's FMUs
+    (Python or native)."""
+    from .native_fmus import NATIVE_SOURCES
+
     p = Path(source)
-    return p.parent.as_posix() == "resources" and p.suffix == ".fmu" and p.stem in FMU_SOURCES
+    return p.parent.as_posix() == "resources" and p.suffix == ".fmu" and (p.stem in FMU_SOURCES
+                                                                          or p.stem in NATIVE_SOURCES)
 
 
 def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path] = DEFAULT_BUILD,
@@ -143,7 +153,13 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
                        + ", ".join(foreign) + "; put them there (paths relative to the folder), or pack "
                        "the folder into an .ssp", file=str(folder))
     fmus = build_all(build_dir, force=force)
-    name = PACKAGE_NAME if folder.resolve() == SSP_SOURCE.resolve() else f"{folder.resolve().name}.ssp"
-    out = pack_folder(folder, build_dir / name, fmus)
+    from .native_fmus import NATIVE_SOURCES, build_native_fmu
+
+    for stem in sorted({Path(m).stem for m in missing} & set(NATIVE_SOURCES)):
+        fmus[stem] = build_native_fmu(stem, build_dir / "fmus", force=force)
+    base = PACKAGE_NAME[:-4] if folder.resolve() == SSP_SOURCE.resolve() else folder.resolve().name
+    variant = Path(ssd_name).stem if ssd_name and ssd_name != DEFAULT_SSD else ""
+    name = f"{base}{'_' + variant if variant else ''}.ssp"
+    out = pack_folder(folder, build_dir / name, fmus, ssd_name)
     return RunnableSSP(out, ssd_name if ssd_name != DEFAULT_SSD else None, folder,
                        tuple(fmus[Path(m).stem] for m in sorted(set(missing))))

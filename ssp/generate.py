@@ -30,6 +30,7 @@ it is given (``default``).
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 import tempfile
 from pathlib import Path
@@ -64,6 +65,48 @@ NAMED_SETS = {
                   {"excitation.signal": "sine", "excitation.axis": 1, "excitation.amplitude": 1e-4,
                    "excitation.frequency": 60.6}),
 }
+
+
+#: variant SSDs: file -> ({component: model identifier of its replacement}, description). Each differs
+#: from SystemStructure.ssd only in the components' `source` (fmus/README.md, "Native FMUs").
+VARIANTS = {
+    "native_controller.ssd": ({"controller": "LADRCNative"},
+                              "stewart-cosim default system with the native (C) controller LADRCNative"),
+    "native_plant.ssd": ({"plant": "StewartPlatformNative"},
+                         "stewart-cosim default system with the native (C) nonlinear plant StewartPlatformNative"),
+    "native.ssd": ({"plant": "StewartPlatformNative", "controller": "LADRCNative"},
+                   "stewart-cosim default system with the native (C) plant and controller: no Python in the loop"),
+}
+
+
+def vendor_variant(structure):
+    """The default system with a vendor-style controller (LADRCVendor: y[i] in, u[i] out in mN), wired
+    by the SSD alone: renamed connectors, the unit mN, and a LinearTransformation (factor 1e-3) on each
+    force connection, mN to the plant's N."""
+    from cosim import ssp
+    from cosim.native_fmus import NATIVE_SOURCES
+
+    renames = NATIVE_SOURCES["LADRCVendor"].renames
+    variant = copy.deepcopy(structure)
+    variant.description = ("stewart-cosim default system with a controller that names and scales its variables as a "
+                           "vendor's might (LADRCVendor: y[i], u[i] in mN), connected by the SSD alone")
+    if not any(u.name == "mN" for u in variant.units):
+        variant.units.append(ssp.Unit("mN", kg=1, m=1, s=-2, factor=1e-3))
+    for comp in variant.system.components:
+        if comp.name == "controller":
+            comp.source = "resources/LADRCVendor.fmu"
+            for c in comp.connectors:
+                if c.name in renames:
+                    c.name, unit = renames[c.name]
+                    c.unit = unit or c.unit
+    for conn in variant.system.connections:
+        if conn.start_element == "controller" and conn.start_connector in renames:
+            conn.start_connector = renames[conn.start_connector][0]
+            if renames.get(f"leg.force[{conn.start_connector[2:-1]}]", (None, None))[1] == "mN":
+                conn.transformation = ssp.LinearTransformation(factor=1e-3)
+        if conn.end_element == "controller" and conn.end_connector in renames:
+            conn.end_connector = renames[conn.end_connector][0]
+    return variant
 
 
 def _units_of(md):
@@ -167,6 +210,15 @@ def build(out: Path):
     out = Path(out)
     (out / "resources" / "sets").mkdir(parents=True, exist_ok=True)
     ssp.write_ssd(structure, out / "SystemStructure.ssd")
+    # ---- variants: the same system with native (C) components, differing in `source` alone
+    for file, (swap, description) in VARIANTS.items():
+        variant = copy.deepcopy(structure)
+        for comp in variant.system.components:
+            if comp.name in swap:
+                comp.source = f"resources/{swap[comp.name]}.fmu"
+        variant.description = description
+        ssp.write_ssd(variant, out / file)
+    ssp.write_ssd(vendor_variant(structure), out / "vendor_controller.ssd")
     for comp in bound.values():
         for src, s in comp:
             ssp.write_ssv(s, out / src)

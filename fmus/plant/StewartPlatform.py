@@ -6,7 +6,11 @@ physics in :mod:`stewart_model`. Two solver modes (``solver.mode``):
 * ``linear`` (default): the exact discretisation of the plant linearised about its
   static equilibrium, one matrix-vector product per step.
 * ``nonlinear``: the full nonlinear dynamics, ``solver.substeps`` RK4 steps per
-  communication step.
+  communication step: in compiled C when the FMU carries the plant core
+  (``resources/stewart_plant_core.so``: ``fmus/native/plant_core.c`` and the C that
+  ``stewart_model.codegen`` generates from the numpy model), else in numpy
+  (:func:`stewart_model.integrate.rk4_step`). Both give the same numbers to about
+  1e-13 relative; the instance logs which one it uses when it leaves initialization.
 
 Both hold forces and wrench constant over a step and integrate the base motion as
 the fourth-order Taylor polynomial of its pose, from the pose and its first four
@@ -15,17 +19,67 @@ derivatives at the step's start (INTERFACE.md, "Time and holds"). See
 """
 from __future__ import annotations
 
+import os
+
 import numpy as np
 
 from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS, JERK_UNITS, SNAP_UNITS, WRENCH_UNITS
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
 from stewart_model.calibrated import load_calibrated
+from stewart_model.codegen import LIBRARY_STEM, N_PARAMS, STATUS as CORE_STATUS, PlantCore, PlantCoreError
 from stewart_model.parameter_table import PLATFORM_PARAMETERS, platform_from_values, platform_values
 from stewart_model.integrate import rk4_step
 from stewart_model.linearize import DiscreteLinearPlant, equilibrium, linearize
 from stewart_model.rotations import omega_matrix
 
 MODES = ("linear", "nonlinear")
+
+#: The compiled plant core for the nonlinear mode (module-level hook): ``None`` (default)
+#: looks for ``stewart_plant_core.so`` (``.dylib``, ``.dll``) in the FMU's resources folder;
+#: a path uses that library; ``False`` never uses one (numpy). Without a usable library
+#: the nonlinear mode runs in numpy.
+PLANT_CORE_LIBRARY = None
+_PLANT_CORE_FILES = tuple(LIBRARY_STEM + ext for ext in (".so", ".dylib", ".dll"))
+_LOADED_CORES = {}  # path -> PlantCore or PlantCoreError: each library is loaded and checked once per process
+
+
+def find_plant_core(resources):
+    """The compiled plant core to use, and a sentence saying which path the nonlinear mode takes.
+
+    Parameters
+    ----------
+    resources : str or None
+        The FMU's resources folder.
+
+    Returns
+    -------
+    core : PlantCore or None
+        None: use numpy.
+    why : str
+        For the log.
+    """
+    hook = PLANT_CORE_LIBRARY
+    if hook is False:
+        return None, "nonlinear mode in numpy (StewartPlatform.PLANT_CORE_LIBRARY is False)"
+    if hook is not None:
+        path = os.fspath(hook)
+    else:
+        found = [os.path.join(resources, f) for f in _PLANT_CORE_FILES if resources]
+        found = [f for f in found if os.path.isfile(f)]
+        if not found:
+            return None, (f"nonlinear mode in numpy: no compiled plant core ({_PLANT_CORE_FILES[0]}) in the FMU's "
+                          f"resources {resources!r}")
+        path = found[0]
+    core = _LOADED_CORES.get(path)
+    if core is None:
+        try:
+            core = PlantCore(path)
+        except PlantCoreError as e:
+            core = e
+        _LOADED_CORES[path] = core
+    if isinstance(core, PlantCoreError):
+        return None, f"nonlinear mode in numpy: the compiled plant core is unusable ({core})"
+    return core, f"nonlinear mode in compiled C: plant core {path}"
 
 
 class StewartPlatform(ArraySlave):
@@ -157,7 +211,32 @@ class StewartPlatform(ArraySlave):
         self._xin_x, self._r_x, self._r_pos = self.xin[:12], self.r[:12], self.r[:3]
         self.limit2 = float(dyn.platform.geometry.home_lengths().min() ** 2)
         self._h = None
+        self._core_step = None
+        if mode == "nonlinear":
+            self._bind_plant_core()
         self.update_initial_outputs()
+
+    def _bind_plant_core(self):
+        """Use the compiled plant core in nonlinear mode if there is one (logged either way).
+
+        The core steps in place: the state in ``self.X`` (never rebound while bound,
+        restored in place), the inputs and outputs in ``self.values`` (never rebound
+        after ``finalize``), the parameters in a private copy taken here (they are
+        fixed after initialization, as ``self.dyn`` is).
+        """
+        core, why = find_plant_core(self.resources)
+        self.log(why)
+        if core is None:
+            return
+        first, last = self.params[PLATFORM_PARAMETERS[0].name], self.params[PLATFORM_PARAMETERS[-1].name]
+        self._core_params = np.array(self.values[first.start:last.stop], dtype=np.float64)
+        assert self._core_params.size == N_PARAMS
+        self.X = np.ascontiguousarray(self.X, dtype=np.float64)
+        base, item = self.values.ctypes.data, self.values.itemsize
+        self._core_args = (self.X.ctypes.data, base + self.y_slice.start * item, base + self.u_slice.start * item,
+                           self._core_params.ctypes.data)
+        self._core_step = core.step_raw
+        self._core = core
 
     # ------------------------------------------------------------------ stepping
     def step(self, t, h):
@@ -169,6 +248,12 @@ class StewartPlatform(ArraySlave):
             if not x * x + y * y + z * z < self.limit2:  # also catches NaN
                 return self._step_error(t, h)
             self._xin_x[:] = self._r_x
+            return None
+        if self._core_step is not None:  # compiled plant core: X and the outputs in place
+            X, y, u, p = self._core_args
+            status = self._core_step(X, y, u, p, h, self.substeps, self.limit2)
+            if status:
+                return self._step_error(t, h) if status == 1 else self._core_failure(status, t, h)
             return None
         v = self.values
         u = v[self.u_slice]
@@ -186,6 +271,10 @@ class StewartPlatform(ArraySlave):
             W = self._discrete[h] = DiscreteLinearPlant(self._model()[3], h).W
         self._W, self._h = W, h
 
+    def _core_failure(self, status, t, h):
+        return (f"the compiled plant core ({self._core.path}) failed in the step from t = {t:.6g} s "
+                f"with h = {h!r}: {CORE_STATUS.get(status, status)}")
+
     def _step_error(self, t, h):
         bad = self.first_nonfinite(self.u_slice)
         if bad is not None:
@@ -202,4 +291,7 @@ class StewartPlatform(ArraySlave):
 
     def restore_internal_state(self, state):
         if state:
-            self.X = np.array(state["X"])
+            if getattr(self, "_core_step", None) is not None:
+                self.X[:] = state["X"]  # in place: the compiled core holds its address
+            else:
+                self.X = np.array(state["X"])

@@ -1,0 +1,595 @@
+/*
+ * fmi2_native.c - the FMI 2.0 co-simulation layer of stewart-cosim's native FMUs.
+ *
+ * Compiled once per FMU with that FMU's variable table native_vars.h (written by
+ * `stewart-cosim build` from the Python FMU's model description, cosim/native_fmus.py)
+ * and linked with the model (<model>_model.c, see native_model.h). This
+ * file knows FMI, not Stewart platforms:
+ *
+ * - the FMI 2.0 state machine (instantiated, initialization mode, step mode, step
+ *   failed, terminated, error); calls out of order are refused with fmi2Error and a
+ *   message naming the call;
+ * - value access by value reference with the causality/variability rules of FMI 2.0
+ *   (fixed parameters only before leaving initialization mode, tunable ones and
+ *   inputs also in step mode, outputs never settable); an unknown or mistyped value
+ *   reference is fmi2Error naming it;
+ * - doStep checks (positive step, communication point = the FMU's time) and the
+ *   model's verdict: MODEL_DISCARD leaves values and state exactly as before the step
+ *   (the layer restores its copy) and returns fmi2Discard, with the message;
+ * - FMU state get/set/free/serialize as copies of the plain-data values and model;
+ * - logging through the host's callback, '%' doubled so that hosts that format the
+ *   message and hosts that do not both show it as it is.
+ *
+ * C99, libc only; no dynamic memory after fmi2Instantiate except for FMU states.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "native_model.h"
+#include "native_vars.h"
+
+/* the model (native_model.h); Values is defined by native_vars.h */
+size_t model_size(void);
+ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n);
+ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
+ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
+
+typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_STEP_FAILED, ST_TERMINATED, ST_ERROR } Mode;
+static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode",
+                                         "step failed (after fmi2Discard)", "terminated", "error"};
+
+typedef struct {
+    char name[256];
+    fmi2CallbackFunctions cb;
+    int logging_on;
+    Mode mode;
+    double time;
+    Values v;
+    Values v_backup;
+    unsigned char *model;
+    unsigned char *model_backup;
+    size_t model_bytes;
+    char msg[2048];
+} Instance;
+
+typedef struct {
+    uint32_t magic;
+    int32_t mode;
+    double time;
+    Values v;
+    /* followed by model_bytes of model state */
+} StateHead;
+
+#define STATE_MAGIC 0x53544E31u /* "STN1" */
+
+/* every variable at its start value */
+static void set_defaults(Values *v)
+{
+    memset(v, 0, sizeof *v);
+    for (int vr = 0; vr < N_VARS; vr++) {
+        const NativeVariable *var = &VARIABLES[vr];
+        if (var->type == T_REAL) v->r[vr] = var->start;
+        else if (var->type == T_STRING) snprintf(v->s[var->string_index], NATIVE_STRING_MAX, "%s", var->start_string);
+        else v->i[vr] = (int)var->start;
+    }
+}
+
+/* every Real parameter finite (bounds = 0) or within its min/max (bounds = 1); else the message names it */
+static int check_parameters(const Values *v, int bounds, char *msg, size_t n)
+{
+    for (int vr = 0; vr < N_VARS; vr++) {
+        const NativeVariable *var = &VARIABLES[vr];
+        if (var->type != T_REAL || var->causality != C_PARAMETER) continue;
+        const double x = v->r[vr];
+        if (!bounds && !isfinite(x)) {
+            snprintf(msg, n, "parameter %s = %.17g is invalid: must be finite", var->name, x);
+            return 0;
+        }
+        if (bounds && (x < var->min || x > var->max)) {
+            snprintf(msg, n, "parameter %s = %.17g is invalid: must be %s %.17g (its %s in the model description)",
+                     var->name, x, x < var->min ? ">=" : "<=", x < var->min ? var->min : var->max,
+                     x < var->min ? "min" : "max");
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------------ logging */
+static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
+{
+    char buf[4096], esc[8192];
+    va_list ap;
+    if (!c || !c->cb.logger) return;
+    if (status == fmi2OK && !c->logging_on) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    size_t j = 0;
+    for (const char *p = buf; *p && j + 2 < sizeof esc; p++) {
+        if (*p == '%') esc[j++] = '%';
+        esc[j++] = *p;
+    }
+    esc[j] = 0;
+    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, esc);
+}
+
+#define ERR(c, ...) logf_((c), fmi2Error, "logStatusError", __VA_ARGS__)
+
+static int allowed(Instance *c, const char *fn, unsigned mask)
+{
+    if (mask & (1u << c->mode)) return 1;
+    ERR(c, "%s is not allowed in the %s state%s", fn, MODE_NAMES[c->mode],
+        c->mode == ST_ERROR ? " (after an error only fmi2Get*, fmi2SetFMUstate, fmi2Reset and fmi2FreeInstance are)"
+                            : "");
+    return 0;
+}
+
+#define M(s) (1u << (s))
+#define CAN_SET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED))
+#define CAN_GET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED) | M(ST_TERMINATED) | M(ST_ERROR))
+#define CAN_STATE CAN_GET
+#define CHECK(c, fn, mask)                                                               \
+    Instance *c = (Instance *)(c##_);                                                    \
+    if (!c) return fmi2Error;                                                            \
+    if (!allowed(c, fn, mask)) return fmi2Error
+
+static fmi2Status report(Instance *c, const char *fn, ModelStatus s)
+{
+    if (s == MODEL_OK) return fmi2OK;
+    if (s == MODEL_DISCARD) {
+        logf_(c, fmi2Discard, "logStatusDiscard", "%s", c->msg);
+        return fmi2Discard;
+    }
+    ERR(c, "%s: %s", fn, c->msg);
+    c->mode = ST_ERROR;
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ lifecycle */
+FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
+
+FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                                          fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                                          fmi2Boolean visible, fmi2Boolean loggingOn)
+{
+    Instance tmp;
+    (void)fmuResourceLocation;
+    (void)visible;
+    memset(&tmp, 0, sizeof tmp);
+    snprintf(tmp.name, sizeof tmp.name, "%s", instanceName ? instanceName : "?");
+    if (functions) tmp.cb = *functions;
+    tmp.logging_on = loggingOn;
+    if (fmuType != fmi2CoSimulation) {
+        ERR(&tmp, "fmi2Instantiate: %s supports co-simulation only (fmuType = %d)", MODEL_IDENTIFIER_STR, (int)fmuType);
+        return NULL;
+    }
+    if (!instanceName || !*instanceName) {
+        ERR(&tmp, "fmi2Instantiate: instanceName must be a non-empty string");
+        return NULL;
+    }
+    if (fmuGUID && strcmp(fmuGUID, MODEL_GUID) != 0) {
+        ERR(&tmp, "fmi2Instantiate: fmuGUID %s does not match this binary's GUID %s (model description and binary "
+                  "from different builds?)", fmuGUID, MODEL_GUID);
+        return NULL;
+    }
+    Instance *c = calloc(1, sizeof *c);
+    size_t nb = model_size();
+    unsigned char *m = calloc(1, nb ? nb : 1), *mb = calloc(1, nb ? nb : 1);
+    if (!c || !m || !mb) {
+        free(c); free(m); free(mb);
+        ERR(&tmp, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    *c = tmp;
+    c->model = m;
+    c->model_backup = mb;
+    c->model_bytes = nb;
+    c->mode = ST_INSTANTIATED;
+    set_defaults(&c->v);
+    return c;
+}
+
+FMI2_Export void fmi2FreeInstance(fmi2Component c_)
+{
+    Instance *c = (Instance *)c_;
+    if (!c) return;
+    free(c->model);
+    free(c->model_backup);
+    free(c);
+}
+
+FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c_, fmi2Boolean loggingOn, size_t nCategories,
+                                           const fmi2String categories[])
+{
+    Instance *c = (Instance *)c_;
+    (void)nCategories; (void)categories;
+    if (!c) return fmi2Error;
+    c->logging_on = loggingOn;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c_, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                                           fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    CHECK(c, "fmi2SetupExperiment", M(ST_INSTANTIATED));
+    (void)toleranceDefined; (void)tolerance;
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        ERR(c, "fmi2SetupExperiment: startTime = %g, stopTime = %g: need a finite start time and stopTime >= "
+               "startTime", startTime, stopTime);
+        return fmi2Error;
+    }
+    c->time = startTime;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c_)
+{
+    CHECK(c, "fmi2EnterInitializationMode", M(ST_INSTANTIATED));
+    c->mode = ST_INIT;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
+{
+    CHECK(c, "fmi2ExitInitializationMode", M(ST_INIT));
+    c->msg[0] = 0;
+    /* finite first; then the model's own checks (its messages say the most); then the bounds */
+    ModelStatus ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
+                         ? model_initialize(&c->v, c->model, c->time, c->msg, sizeof c->msg) : MODEL_ERROR;
+    if (ms == MODEL_OK && !check_parameters(&c->v, 1, c->msg, sizeof c->msg)) ms = MODEL_ERROR;
+    fmi2Status s = report(c, "fmi2ExitInitializationMode", ms);
+    if (s == fmi2OK) c->mode = ST_STEP;
+    return s;
+}
+
+FMI2_Export fmi2Status fmi2Terminate(fmi2Component c_)
+{
+    CHECK(c, "fmi2Terminate", M(ST_STEP) | M(ST_STEP_FAILED));
+    c->mode = ST_TERMINATED;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2Reset(fmi2Component c_)
+{
+    Instance *c = (Instance *)c_;
+    if (!c) return fmi2Error;
+    memset(c->model, 0, c->model_bytes);
+    set_defaults(&c->v);
+    c->mode = ST_INSTANTIATED;
+    c->time = 0.0;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ values */
+static const NativeVariable *variable(Instance *c, const char *fn, fmi2ValueReference vr, int type)
+{
+    static const char *const TYPES[] = {"Real", "Integer", "Boolean", "String"};
+    if (vr >= N_VARS) {
+        ERR(c, "%s: unknown value reference %u (this FMU has 0 .. %d)", fn, (unsigned)vr, N_VARS - 1);
+        return NULL;
+    }
+    const NativeVariable *var = &VARIABLES[vr];
+    if (var->type != type) {
+        ERR(c, "%s: value reference %u is %s, a %s, not a %s", fn, (unsigned)vr, var->name, TYPES[var->type],
+            TYPES[type]);
+        return NULL;
+    }
+    return var;
+}
+
+static int settable(Instance *c, const char *fn, fmi2ValueReference vr, const NativeVariable *var)
+{
+    int ok;
+    if (var->causality == C_INPUT) ok = 1;
+    else if (var->causality == C_PARAMETER && var->variability == V_TUNABLE) ok = 1;
+    else if (var->causality == C_PARAMETER && var->variability == V_FIXED)
+        ok = c->mode == ST_INSTANTIATED || c->mode == ST_INIT;
+    else ok = 0;
+    if (!ok)
+        ERR(c, "%s: %s (value reference %u) cannot be set in the %s state (%s)", fn, var->name, (unsigned)vr,
+            MODE_NAMES[c->mode],
+            var->causality == C_PARAMETER ? "a fixed parameter: set it before fmi2ExitInitializationMode"
+                                          : "only inputs and parameters can be set");
+    return ok;
+}
+
+static fmi2Status prepare_get(Instance *c)
+{
+    if (c->mode != ST_INIT) return fmi2OK;
+    c->msg[0] = 0;
+    return report(c, "fmi2GetReal", model_initial_outputs(&c->v, c->model, c->msg, sizeof c->msg));
+}
+
+FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
+{
+    CHECK(c, "fmi2GetReal", CAN_GET);
+    for (size_t i = 0; i < nvr; i++)
+        if (!variable(c, "fmi2GetReal", vr[i], T_REAL)) return fmi2Error;
+    fmi2Status s = prepare_get(c);
+    if (s != fmi2OK) return s;
+    for (size_t i = 0; i < nvr; i++) value[i] = c->v.r[vr[i]];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
+{
+    CHECK(c, "fmi2GetInteger", CAN_GET);
+    for (size_t i = 0; i < nvr; i++) {
+        if (!variable(c, "fmi2GetInteger", vr[i], T_INTEGER)) return fmi2Error;
+        value[i] = c->v.i[vr[i]];
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
+{
+    CHECK(c, "fmi2GetBoolean", CAN_GET);
+    for (size_t i = 0; i < nvr; i++) {
+        if (!variable(c, "fmi2GetBoolean", vr[i], T_BOOLEAN)) return fmi2Error;
+        value[i] = c->v.i[vr[i]] ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
+{
+    CHECK(c, "fmi2GetString", CAN_GET);
+    for (size_t i = 0; i < nvr; i++) {
+        const NativeVariable *var = variable(c, "fmi2GetString", vr[i], T_STRING);
+        if (!var) return fmi2Error;
+        value[i] = c->v.s[var->string_index];
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
+{
+    CHECK(c, "fmi2SetReal", CAN_SET);
+    for (size_t i = 0; i < nvr; i++) {
+        const NativeVariable *var = variable(c, "fmi2SetReal", vr[i], T_REAL);
+        if (!var || !settable(c, "fmi2SetReal", vr[i], var)) return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) c->v.r[vr[i]] = value[i];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                      const fmi2Integer value[])
+{
+    CHECK(c, "fmi2SetInteger", CAN_SET);
+    for (size_t i = 0; i < nvr; i++) {
+        const NativeVariable *var = variable(c, "fmi2SetInteger", vr[i], T_INTEGER);
+        if (!var || !settable(c, "fmi2SetInteger", vr[i], var)) return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) c->v.i[vr[i]] = value[i];
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                      const fmi2Boolean value[])
+{
+    CHECK(c, "fmi2SetBoolean", CAN_SET);
+    for (size_t i = 0; i < nvr; i++) {
+        const NativeVariable *var = variable(c, "fmi2SetBoolean", vr[i], T_BOOLEAN);
+        if (!var || !settable(c, "fmi2SetBoolean", vr[i], var)) return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) c->v.i[vr[i]] = value[i] ? 1 : 0;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                     const fmi2String value[])
+{
+    CHECK(c, "fmi2SetString", CAN_SET);
+    for (size_t i = 0; i < nvr; i++) {
+        const NativeVariable *var = variable(c, "fmi2SetString", vr[i], T_STRING);
+        if (!var || !settable(c, "fmi2SetString", vr[i], var)) return fmi2Error;
+        if (!value[i] || strlen(value[i]) >= NATIVE_STRING_MAX) {
+            ERR(c, "fmi2SetString: %s: the value must be a string of fewer than %d bytes", var->name,
+                NATIVE_STRING_MAX);
+            return fmi2Error;
+        }
+    }
+    for (size_t i = 0; i < nvr; i++) snprintf(c->v.s[VARIABLES[vr[i]].string_index], NATIVE_STRING_MAX, "%s", value[i]);
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ stepping */
+FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicationPoint,
+                                  fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK(c, "fmi2DoStep", M(ST_STEP) | M(ST_STEP_FAILED));
+    const double t = currentCommunicationPoint, h = communicationStepSize;
+    if (!(h > 0.0) || !isfinite(h)) {
+        ERR(c, "fmi2DoStep at t = %.17g s: communicationStepSize = %g; it must be a positive number", t, h);
+        return fmi2Error;
+    }
+    const double scale = fabs(c->time) > h ? fabs(c->time) : h;
+    if (!(fabs(t - c->time) <= 1e-9 * scale)) {
+        ERR(c, "fmi2DoStep: currentCommunicationPoint = %.17g s, but the FMU is at t = %.17g s (the end of its last "
+               "step); steps must follow each other unless a state is restored with fmi2SetFMUstate", t, c->time);
+        return fmi2Error;
+    }
+    /* a refused step leaves no trace: keep a copy to restore */
+    memcpy(&c->v_backup, &c->v, sizeof c->v);
+    memcpy(c->model_backup, c->model, c->model_bytes);
+    c->msg[0] = 0;
+    ModelStatus ms = model_step(&c->v, c->model, t, h, c->msg, sizeof c->msg);
+    if (ms == MODEL_OK) {
+        c->time = t + h;
+        c->mode = ST_STEP;
+        return fmi2OK;
+    }
+    memcpy(&c->v, &c->v_backup, sizeof c->v);
+    memcpy(c->model, c->model_backup, c->model_bytes);
+    if (ms == MODEL_DISCARD) c->mode = ST_STEP_FAILED;
+    return report(c, "fmi2DoStep", ms);
+}
+
+FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c_)
+{
+    CHECK(c, "fmi2CancelStep", 0u);
+    return fmi2Error;
+}
+
+/* ------------------------------------------------------------------ FMU state */
+FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
+{
+    CHECK(c, "fmi2GetFMUstate", CAN_STATE & ~M(ST_ERROR));
+    if (!FMUstate) { ERR(c, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
+    StateHead *st = *FMUstate ? (StateHead *)*FMUstate : malloc(sizeof(StateHead) + c->model_bytes);
+    if (!st) { ERR(c, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
+    st->magic = STATE_MAGIC;
+    st->mode = (int32_t)c->mode;
+    st->time = c->time;
+    memcpy(&st->v, &c->v, sizeof c->v);
+    memcpy((unsigned char *)(st + 1), c->model, c->model_bytes);
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
+{
+    CHECK(c, "fmi2SetFMUstate", CAN_STATE);
+    const StateHead *st = (const StateHead *)FMUstate;
+    if (!st || st->magic != STATE_MAGIC) { ERR(c, "fmi2SetFMUstate: not a state of this FMU"); return fmi2Error; }
+    c->mode = (Mode)st->mode;
+    c->time = st->time;
+    memcpy(&c->v, &st->v, sizeof c->v);
+    memcpy(c->model, (const unsigned char *)(st + 1), c->model_bytes);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
+{
+    Instance *c = (Instance *)c_;
+    if (!c) return fmi2Error;
+    if (FMUstate && *FMUstate) {
+        free(*FMUstate);
+        *FMUstate = NULL;
+    }
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate FMUstate, size_t *size)
+{
+    CHECK(c, "fmi2SerializedFMUstateSize", CAN_STATE);
+    (void)FMUstate;
+    if (!size) return fmi2Error;
+    *size = sizeof(StateHead) + c->model_bytes;
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                             size_t size)
+{
+    CHECK(c, "fmi2SerializeFMUstate", CAN_STATE);
+    const size_t need = sizeof(StateHead) + c->model_bytes;
+    if (!FMUstate || !serializedState || size < need) {
+        ERR(c, "fmi2SerializeFMUstate: need a state and a buffer of %zu bytes (got %zu)", need, size);
+        return fmi2Error;
+    }
+    memcpy(serializedState, FMUstate, need);
+    return fmi2OK;
+}
+
+FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte serializedState[], size_t size,
+                                               fmi2FMUstate *FMUstate)
+{
+    CHECK(c, "fmi2DeSerializeFMUstate", CAN_STATE);
+    const size_t need = sizeof(StateHead) + c->model_bytes;
+    uint32_t magic = 0;
+    if (serializedState && size >= sizeof magic) memcpy(&magic, serializedState, sizeof magic);
+    if (!FMUstate || size != need || magic != STATE_MAGIC) {
+        ERR(c, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes, %zu expected)", size, need);
+        return fmi2Error;
+    }
+    void *st = *FMUstate ? *FMUstate : malloc(need);
+    if (!st) { ERR(c, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
+    memcpy(st, serializedState, need);
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+/* ------------------------------------------------------------------ status and the rest */
+FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Status *value)
+{
+    Instance *c = (Instance *)c_;
+    (void)value;
+    if (!c) return fmi2Error;
+    ERR(c, "fmi2GetStatus(%d): not supported (doStep never returns fmi2Pending)", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Real *value)
+{
+    Instance *c = (Instance *)c_;
+    if (!c) return fmi2Error;
+    if (s == fmi2LastSuccessfulTime && value) { *value = c->time; return fmi2OK; }
+    ERR(c, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is available", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Integer *value)
+{
+    Instance *c = (Instance *)c_;
+    (void)value;
+    if (!c) return fmi2Error;
+    ERR(c, "fmi2GetIntegerStatus(%d): not supported", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    Instance *c = (Instance *)c_;
+    if (!c) return fmi2Error;
+    if (s == fmi2Terminated && value) { *value = fmi2False; return fmi2OK; }
+    ERR(c, "fmi2GetBooleanStatus(%d): only fmi2Terminated is available", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c_, const fmi2StatusKind s, fmi2String *value)
+{
+    Instance *c = (Instance *)c_;
+    (void)value;
+    if (!c) return fmi2Error;
+    ERR(c, "fmi2GetStringStatus(%d): not supported", (int)s);
+    return fmi2Discard;
+}
+
+FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c_, const fmi2ValueReference vUnknown_ref[],
+                                                    size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                                    size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
+{
+    Instance *c = (Instance *)c_;
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    if (c) ERR(c, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative is false)");
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                                   const fmi2Integer order[], const fmi2Real value[])
+{
+    Instance *c = (Instance *)c_;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (c) ERR(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs is false; the plant takes "
+                  "base.velocity ... base.snap as inputs instead)");
+    return fmi2Error;
+}
+
+FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
+                                                    const fmi2Integer order[], fmi2Real value[])
+{
+    Instance *c = (Instance *)c_;
+    (void)vr; (void)nvr; (void)order; (void)value;
+    if (c) ERR(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder is 0)");
+    return fmi2Error;
+}
