@@ -420,6 +420,44 @@ def test_libcosimc_at_an_exact_step_matches_our_master(libcosimc_run, exact_step
     _compare("libcosimc vs our Jacobi master (1/512 s)", mine, run)
 
 
+
+# --------------------------------------------------------------------------- the native system
+@pytest.fixture(scope="module")
+def native_exact_system(host_dir) -> Path:
+    """``ssp/native.ssd`` (native plant and controller) packed as the package's SystemStructure.ssd (libcosim and
+    ecos read that one), with the controller bound to the exact step of :data:`EXACT_BINDINGS`."""
+    from cosim.native_fmus import build_native_fmu
+    from cosim.build import build_fmu
+    from cosim.ssp import pack_ssp
+    from cosim.system import SSP_SOURCE
+
+    fmus = host_dir / "native_fmus"
+    files = {"SystemStructure.ssd": SSP_SOURCE / "native.ssd",
+             "resources/StewartPlatformNative.fmu": build_native_fmu("StewartPlatformNative", fmus),
+             "resources/LADRCNative.fmu": build_native_fmu("LADRCNative", fmus),
+             "resources/BaseExcitation.fmu": build_fmu("BaseExcitation", fmus)}
+    files.update({p.relative_to(SSP_SOURCE).as_posix(): p for p in SSP_SOURCE.rglob("*.ssv")})
+    packed = pack_ssp(host_dir / "StewartIsolation_native.ssp", files=files)
+    return _derived_ssp(packed, host_dir / "StewartIsolation_native_1_512.ssp", "controller", EXACT_BINDINGS)
+
+
+@pytest.mark.parametrize("engine", ["libcosimc", "libecosc"])
+def test_the_native_system_runs_in_the_engines_c_libraries(engine, native_exact_system, libcosimc_run, libecosc_run,
+                                                           host_dir):
+    """The native plant and controller (no Python in the loop) in libcosim and ecos from C, at the exact step:
+    equal to our Jacobi run within 1e-12."""
+    out = host_dir / f"{engine}_native.csv"
+    if engine == "libcosimc":
+        run = _run_host(libcosimc_run, [native_exact_system, out, STEPS_EXACT, H_EXACT_NS, *RECORDED], out,
+                        STEPS_EXACT)
+    else:
+        run = _run_host(libecosc_run, [native_exact_system, out, STEPS_EXACT, repr(H_EXACT), "default", *RECORDED],
+                        out, STEPS_EXACT, tmpdir=host_dir / "ecos_tmp")
+    mine = _engine_rows(_ours(native_exact_system, H_EXACT, STEPS_EXACT))
+    assert np.array_equal(run["time"], mine["time"])
+    _check_moves(mine)
+    _compare(f"{engine} vs our Jacobi master, native system (1/512 s)", mine, run)
+
 # --------------------------------------------------------------------------- ecos
 def test_libecosc_at_an_exact_step_matches_our_master(libecosc_run, exact_step_system, ours_exact, host_dir):
     """With h = 1/512 s ecos's running-sum clock is exact, and ecos equals our Jacobi run within 1e-12."""
