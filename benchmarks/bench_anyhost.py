@@ -177,7 +177,7 @@ def main(argv=None) -> int:
 
         print(f"\n1. cost per call [us], {args.steps} calls, best of 3 for fmpy; the same FMU (the slave is the same "
               "Python code, only the binary differs)")
-        print(f"{'FMU':16} {'call':12} {'C host, ours':>14} {'fmpy, ours':>12} {'fmpy, pythonfmu':>16} "
+        print(f"{'FMU':16} {'call':12} {'C host, ours':>14} {'(median)':>9} {'fmpy, ours':>12} {'fmpy, pythonfmu':>16} "
               f"{'pythonfmu/ours':>15}")
         for comp, ident, ins, outs in FMUS:
             md = read_model_description(str(folders["pyfmu"][ident] / "modelDescription.xml"), validate=False)
@@ -190,8 +190,9 @@ def main(argv=None) -> int:
                 if key not in ours and key not in theirs:
                     continue
                 ratio = theirs.get(key, 0) / ours[key] if ours.get(key) else None
+                median = c.get("us_median_doStep") if call == "doStep" else None
                 print(f"{ident:16} {call + ('(6)' if call == 'setReal' else '(12)' if call == 'getReal' else ''):12} "
-                      f"{fmt(c.get(key)):>14} {fmt(ours.get(key)):>12} {fmt(theirs.get(key)):>16} "
+                      f"{fmt(c.get(key)):>14} {fmt(median):>9} {fmt(ours.get(key)):>12} {fmt(theirs.get(key)):>16} "
                       f"{(f'{ratio:.2f}x' if ratio else '-'):>15}")
             for label, res in (("C host", c), ("fmpy ours", ours), ("fmpy pythonfmu", theirs)):
                 if "error" in res:
@@ -199,6 +200,8 @@ def main(argv=None) -> int:
                 elif res.get("exit", 0) != 0:
                     print(f"  {ident} {label}: the timing process exited with {res['exit']} after its results")
 
+        if args.runs <= 0:
+            return 0
         print(f"\n2. plain fmpy script ({args.cycles} cycles of: instantiate the three FMUs, 200 steps, free and "
               f"unload; then a normal exit): {args.runs} runs per binary")
         for b in ("pythonfmu", "pyfmu"):
