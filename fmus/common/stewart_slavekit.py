@@ -228,6 +228,8 @@ class ArraySlave(Fmi2Slave):
         self.values = np.array(self._init_values, dtype=float)
         self._is_real_arr = np.array(self._is_real, dtype=bool)
         self._tunable_arr = np.array(self._tunable, dtype=bool)
+        self._fixed_arr = np.array([v.causality == Fmi2Causality.parameter and v.variability == Fmi2Variability.fixed
+                                    for v in self.vars.values()], dtype=bool)
         self._pos_arr = np.array(self._pos, dtype=np.intp)
         self._index_cache = {}
 
@@ -245,13 +247,14 @@ class ArraySlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ FMI calls
     def _index(self, vrs):
-        """Cached numpy index (a slice when contiguous) for a list of value references."""
+        """Cached ``(numpy index, any tunable, any fixed)`` for a list of value references
+        (the index a slice when the positions are contiguous)."""
         key = tuple(vrs)
         hit = self._index_cache.get(key)
         if hit is not None:
             return hit
         if not key:
-            hit = (slice(0, 0), False)
+            hit = (slice(0, 0), False, False)
         else:
             bad = [v for v in key if not (0 <= v < len(self._is_real) and self._is_real[v])]
             if bad:
@@ -262,22 +265,48 @@ class ArraySlave(Fmi2Slave):
                 idx = slice(int(p[0]), int(p[-1]) + 1)
             else:
                 idx = p
-            hit = (idx, bool(self._tunable_arr[arr].any()))
+            hit = (idx, bool(self._tunable_arr[arr].any()), bool(self._fixed_arr[arr].any()))
         if len(self._index_cache) < 256:
             self._index_cache[key] = hit
         return hit
 
     def get_real(self, vrs):
-        idx, _ = self._index(vrs)
+        idx = self._index(vrs)[0]
         if self.in_initialization:
             self.update_initial_outputs()
         return self.values[idx].tolist()
 
     def set_real(self, vrs, values):
-        idx, tunable = self._index(vrs)
+        idx, tunable, fixed = self._index(vrs)
+        if fixed and self.initialized:
+            self._refuse_fixed(vrs, "fmi2SetReal")
         self.values[idx] = values
         if tunable and self.initialized:
             self.tuned = True
+
+    def set_integer(self, vrs, values):
+        if self.initialized:
+            self._refuse_fixed(vrs, "fmi2SetInteger")
+        super().set_integer(vrs, values)
+
+    def set_boolean(self, vrs, values):
+        if self.initialized:
+            self._refuse_fixed(vrs, "fmi2SetBoolean")
+        super().set_boolean(vrs, values)
+
+    def set_string(self, vrs, values):
+        if self.initialized:
+            self._refuse_fixed(vrs, "fmi2SetString")
+        super().set_string(vrs, values)
+
+    def _refuse_fixed(self, vrs, function: str):
+        """After initialization only inputs and tunable parameters may be set (FMI 2.0)."""
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is not None and var.causality == Fmi2Causality.parameter \
+                    and var.variability == Fmi2Variability.fixed:
+                raise TypeError(f"{var.name} (value reference {vr}) is a fixed parameter: it can be set only before "
+                                f"fmi2ExitInitializationMode, not in step mode ({function})")
 
     def enter_initialization_mode(self):
         self.in_initialization = True
@@ -298,10 +327,12 @@ class ArraySlave(Fmi2Slave):
     def _pyfmu_real_access(self):
         """In-place access to the Real values for the project's FMI layer (``fmus/pyfmu``).
 
-        Returns ``(values, address, length, positions, settable)``: the float64 array
-        ``self.values``, its data address and length, the position of each value
-        reference's value in it (-1: not a Real) and whether the layer may write it in
-        place (inputs: ``set_real`` does nothing else for them). The layer then reads
+        Returns ``(values, address, length, positions, settable, fixed, names)``: the
+        float64 array ``self.values``, its data address and length, the position of each
+        value reference's value in it (-1: not a Real), whether the layer may write it in
+        place (inputs: ``set_real`` does nothing else for them), whether it is a fixed
+        parameter (the layer refuses to set it after initialization, naming it) and the
+        variables' names. The layer then reads
         Reals in step mode and writes inputs without calling into Python, with the
         same values ``get_real``/``set_real`` would give. ``self.values`` is never
         rebound after :meth:`finalize` (state restore writes into it), so the address
@@ -310,7 +341,8 @@ class ArraySlave(Fmi2Slave):
         v = self.values
         assert v.dtype == np.float64 and v.flags["C_CONTIGUOUS"] and v.flags["WRITEABLE"]
         settable = [var.causality == Fmi2Causality.input and self._pos[vr] >= 0 for vr, var in self.vars.items()]
-        return v, v.ctypes.data, int(v.size), list(self._pos), settable
+        names = tuple(var.name for var in self.vars.values())
+        return v, v.ctypes.data, int(v.size), list(self._pos), settable, self._fixed_arr.tolist(), names
 
     # ------------------------------------------------------------------ hooks
     def initialize(self):

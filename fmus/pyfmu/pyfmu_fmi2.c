@@ -155,6 +155,8 @@ typedef struct {
     long nvalues;
     long *pos;          /* vr -> position, -1: not Real */
     unsigned char *fast_set;
+    unsigned char *fixed; /* vr -> a fixed parameter (settable only before leaving initialization mode) */
+    PyObject *names;    /* vr -> variable name (for messages) */
     unsigned long nvr;
     PyObject *strings;  /* keeps fmi2GetString results alive until the next call */
 } Instance;
@@ -473,12 +475,15 @@ static void drop_slave(Instance *c)
     DECREF(c->log_queue); DECREF(c->values_obj); DECREF(c->strings); DECREF(c->inst);
     free(c->pos); c->pos = NULL;
     free(c->fast_set); c->fast_set = NULL;
+    free(c->fixed); c->fixed = NULL;
+    DECREF(c->names);
     c->values = NULL;
     c->nvalues = 0;
     c->nvr = 0;
 }
 
-/* In-place Real access offered by the slave: (values array, its address, [pos per vr], [settable per vr]). */
+/* In-place Real access offered by the slave: (values array, its address, its length, [pos per vr],
+ * [settable per vr], [fixed per vr], [name per vr]). */
 static int setup_real_access(Instance *c)
 {
     if (!py.PyObject_HasAttrString(c->inst, "_pyfmu_real_access")) return 1;
@@ -487,25 +492,33 @@ static int setup_real_access(Instance *c)
     DECREF(m);
     if (!r) return 0;
     int ok = 0;
-    if (py.PyTuple_Size(r) == 5) {
+    if (py.PyTuple_Size(r) == 7) {
         PyObject *arr = py.PyTuple_GetItem(r, 0);
         double *addr = (double *)py.PyLong_AsVoidPtr(py.PyTuple_GetItem(r, 1));
         long nvalues = py.PyLong_AsLong(py.PyTuple_GetItem(r, 2));
         PyObject *pos = py.PySequence_Fast(py.PyTuple_GetItem(r, 3), "positions");
         PyObject *fast = py.PySequence_Fast(py.PyTuple_GetItem(r, 4), "settable");
+        PyObject *fixed = py.PySequence_Fast(py.PyTuple_GetItem(r, 5), "fixed");
+        PyObject *names = py.PyTuple_GetItem(r, 6);
         Py_ssize_t_ nvr = pos ? py.PySequence_Size(pos) : -1;
-        if (addr && nvalues >= 0 && nvr >= 0 && fast && py.PySequence_Size(fast) == nvr) {
+        if (addr && nvalues >= 0 && nvr >= 0 && fast && py.PySequence_Size(fast) == nvr && fixed
+            && py.PySequence_Size(fixed) == nvr && names && py.PySequence_Size(names) == nvr) {
             c->pos = calloc((size_t)nvr + 1, sizeof *c->pos);
             c->fast_set = calloc((size_t)nvr + 1, 1);
-            if (c->pos && c->fast_set) {
+            c->fixed = calloc((size_t)nvr + 1, 1);
+            if (c->pos && c->fast_set && c->fixed) {
                 ok = 1;
                 for (Py_ssize_t_ i = 0; i < nvr; i++) {
                     PyObject *p = py.PySequence_GetItem(pos, i), *f = py.PySequence_GetItem(fast, i);
+                    PyObject *x = py.PySequence_GetItem(fixed, i);
                     long v = p ? py.PyLong_AsLong(p) : -1;
                     c->pos[i] = (v >= 0 && v < nvalues) ? v : -1;
                     c->fast_set[i] = (unsigned char)(f && py.PyObject_IsTrue(f) == 1 && c->pos[i] >= 0);
-                    DECREF(p); DECREF(f);
+                    c->fixed[i] = (unsigned char)(x && py.PyObject_IsTrue(x) == 1);
+                    DECREF(p); DECREF(f); DECREF(x);
                 }
+                py.Py_IncRef(names);
+                c->names = names;
                 c->nvr = (unsigned long)nvr;
                 c->values = addr;
                 c->nvalues = nvalues;
@@ -513,7 +526,7 @@ static int setup_real_access(Instance *c)
                 c->values_obj = arr; /* keeps the array (and so its memory) alive */
             }
         }
-        DECREF(pos); DECREF(fast);
+        DECREF(pos); DECREF(fast); DECREF(fixed);
     }
     DECREF(r);
     if (py.PyErr_Occurred()) return 0;
@@ -599,6 +612,32 @@ static int allowed(Instance *c, const char *function, unsigned mask)
 static int check_vrs(Instance *c, const char *function, const fmi2ValueReference vr[], size_t nvr)
 {
     if (nvr > 0 && !vr) { LOG_ERROR(c, "%s: vr is NULL for nvr = %zu", function, nvr); return 0; }
+    if (c->pos) /* the slave told us its variables: refuse unknown ones without entering Python */
+        for (size_t i = 0; i < nvr; i++)
+            if (vr[i] >= c->nvr) {
+                LOG_ERROR(c, "%s: unknown value reference %u (this FMU has 0 .. %lu)", function, (unsigned)vr[i],
+                          c->nvr - 1);
+                return 0;
+            }
+    return 1;
+}
+
+/* After initialization only inputs and tunable parameters may be set (FMI 2.0): refuse a fixed one,
+ * naming it, and leave the instance as it was. */
+static int check_settable(Instance *c, const char *function, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (!c->fixed || c->mode == ST_INSTANTIATED || c->mode == ST_INIT) return 1;
+    for (size_t i = 0; i < nvr; i++)
+        if (c->fixed[vr[i]]) {
+            PyObject *n = py.PySequence_GetItem(c->names, (Py_ssize_t_)vr[i]);
+            PyObject *b = n ? py.PyUnicode_AsUTF8String(n) : NULL;
+            LOG_ERROR(c, "%s: %s (value reference %u) cannot be set in the %s state (a fixed parameter: set it "
+                         "before fmi2ExitInitializationMode)", function, b ? py.PyBytes_AsString(b) : "?",
+                      (unsigned)vr[i], MODE_NAMES[c->mode]);
+            DECREF(n); DECREF(b);
+            if (py.PyErr_Occurred()) py.PyErr_Clear();
+            return 0;
+        }
     return 1;
 }
 
@@ -837,6 +876,7 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr
     }
     fmi2Status s = fmi2OK;
     GIL_ENTER;
+    if (!check_settable(c, "fmi2SetReal", vr, nvr)) { GIL_LEAVE; return fmi2Error; }
     PyObject *vals = py.PyList_New((Py_ssize_t_)nvr);
     for (size_t i = 0; vals && i < nvr; i++) py.PyList_SetItem(vals, (Py_ssize_t_)i, py.PyFloat_FromDouble(value[i]));
     PyObject *args = py.PyTuple_New(2);
@@ -916,6 +956,7 @@ static fmi2Status set_other(Instance *c, const char *function, const char *metho
 {
     fmi2Status s = fmi2OK;
     GIL_ENTER;
+    if (!check_settable(c, function, vr, nvr)) { GIL_LEAVE; return fmi2Error; }
     PyObject *vals = py.PyList_New((Py_ssize_t_)nvr);
     for (size_t i = 0; vals && i < nvr; i++) py.PyList_SetItem(vals, (Py_ssize_t_)i, make(value, i));
     PyObject *args = py.PyTuple_New(2);
