@@ -789,12 +789,20 @@ def _configure_logging(verbose: bool) -> Callable[[], None]:
     logging.getLogger("cosim").setLevel(logging.INFO if verbose else logging.WARNING)
     logging.getLogger("distributed").setLevel(logging.INFO if verbose else logging.WARNING)
     logging.getLogger("cosim.fmu").setLevel(logging.INFO if verbose else logging.CRITICAL + 1)
+    # Dask sets the level of its "distributed" loggers when it is imported (later, and in every
+    # worker process): its configuration, read from the environment, is the one place to say it
+    dask_key = "DASK_LOGGING__DISTRIBUTED"
+    set_dask = not verbose and dask_key not in os.environ
+    if set_dask:
+        os.environ[dask_key] = "warning"
 
     def restore() -> None:
         for name, level in saved.items():
             logging.getLogger(name).setLevel(level)
         if handler is not None:
             root.removeHandler(handler)
+        if set_dask:
+            os.environ.pop(dask_key, None)
 
     return restore
 

@@ -291,7 +291,7 @@ class Simulation:
 
         explicit = list(order) if order is not None else settings.order
         if explicit is not None:
-            self._check_order(explicit)
+            self._check_order(explicit, from_ssd=order is None)
             self.order = list(explicit)
         else:
             self.order = stepping_order(self.component_names, self.links)
@@ -321,7 +321,7 @@ class Simulation:
                 f"input {n} is not connected and no value is set for it (start value {s}); connect it, or set "
                 f"it deliberately with start_values={{{n!r}: ...}} or a parameter binding" for n, s in loose])
 
-    def _check_order(self, order: Sequence[str]) -> None:
+    def _check_order(self, order: Sequence[str], from_ssd: bool = False) -> None:
         names = set(self.component_names)
         unknown = [n for n in order if n not in names]
         missing = [n for n in self.component_names if n not in order]
@@ -336,7 +336,13 @@ class Simulation:
                 parts.append(f"missing {missing}")
             if dupes:
                 parts.append(f"repeated {dupes}")
-            raise ValueError("the stepping order must name every component exactly once: " + "; ".join(parts))
+            message = "the stepping order must name every component exactly once: " + "; ".join(parts)
+            if from_ssd:  # a hand edit of the SSD, typically: say where, and what to do
+                raise SSPError(message + ". Fix the stepping-order annotation (its step elements) to list the "
+                               "system's components, or delete it to let the master derive the order from the "
+                               "connections", file=self.structure.origin,
+                               element="ssc:Annotation")
+            raise ValueError(message)
 
     # ------------------------------------------------------------------ properties
     @property

@@ -229,6 +229,26 @@ class TestRunErrors:
             cls = next(c for c, k, _, _ in EXIT_CODES if k == code)
             assert f"({cls.__name__}, exit code {code})" in err
 
+    @pytest.mark.parametrize("command", ["run", "validate"])
+    def test_a_stepping_order_naming_a_missing_component_is_a_message(self, cli, default_system, tmp_path, command):
+        """A hand edit of the SSD's stepping-order annotation: a one-paragraph message, no traceback."""
+        import zipfile
+
+        bad = tmp_path / "bad.ssp"
+        with zipfile.ZipFile(default_system.ssp) as zin, zipfile.ZipFile(bad, "w") as zout:
+            for item in zin.infolist():
+                data = zin.read(item)
+                if item.filename == "SystemStructure.ssd":
+                    data = data.replace(b'component="excitation"', b'component="exitation"')
+                zout.writestr(item, data)
+        args = ["--stop-time", "0.01", "--build-dir", tmp_path] if command == "run" else []
+        got, out, err = cli(command, bad, *args)
+        text = out + err
+        assert got == (5 if command == "run" else 1), text
+        assert "Traceback" not in text
+        assert "unknown components 'exitation' (did you mean 'excitation'?)" in text
+        assert "Fix the stepping-order annotation" in text
+
     def test_interrupt_keeps_the_rows_recorded_so_far(self, cli, default_system, tmp_path, monkeypatch):
         """Ctrl-C after the first 200 steps: exit 130, those rows (and t_0) are in the CSV."""
         from cosim.master import Simulation
@@ -425,3 +445,18 @@ class TestParams:
     def test_unknown_set_name(self, cli, default_system):
         code, _, err = cli("params", "--ssp", default_system.ssp, "--set", "plant.geometry.base_joint[7,1]=0")
         assert code == 6 and "'geometry.base_joint[7,1]'" in err
+
+
+@pytest.mark.fmu
+def test_a_dask_run_keeps_the_console_to_our_output(default_system, tmp_path):
+    """`frf` on two Dask process workers: no INFO lines of Dask's scheduler and workers on the console
+    (they appear with --verbose)."""
+    exe = shutil.which("stewart-cosim", path=os.path.dirname(sys.executable)) or "stewart-cosim"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    done = subprocess.run([exe, "frf", str(default_system.ssp), "--in", "excitation.base.pose[1]", "--out",
+                           "plant.payload.pose[1]", "-p", "passive", "--points", "2", "--workers", "2"],
+                          cwd=tmp_path, capture_output=True, text=True, env=env, timeout=600)
+    assert done.returncode == 0, done.stderr
+    assert "|H| [dB]" in done.stdout
+    info = [line for line in done.stderr.splitlines() if "INFO" in line]  # (a Dask WARNING may still show)
+    assert not info, done.stderr
