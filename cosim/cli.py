@@ -266,10 +266,13 @@ def _add_build(sub) -> argparse.ArgumentParser:
     p = sub.add_parser(
         "build", help="build every FMU and pack the default system", formatter_class=_Formatter,
         description=textwrap.dedent("""\
-            Build the three FMUs (StewartPlatform, LADRC, BaseExcitation) with pythonfmu into OUT/fmus,
-            skipping those whose sources are unchanged, pack ssp/ with them into
-            OUT/StewartIsolation.ssp, and validate the package (SSP schemas, connections,
-            initialization, FMPy's validation of every FMU).
+            Build the three FMUs (StewartPlatform, LADRC, BaseExcitation) into OUT/fmus, skipping
+            those whose sources are unchanged (pythonfmu slaves with the project's FMI binary,
+            compiled here), pack ssp/ with them into OUT/StewartIsolation.ssp, and validate the
+            package (SSP schemas, connections, initialization, FMPy's validation of every FMU).
+            Then build the native FMUs (C only: StewartPlatformNative, LADRCNative, LADRCVendor)
+            that the variant systems ssp/native*.ssd and ssp/vendor_controller.ssd name; without
+            a C compiler they are skipped with a message.
 
             example:
               stewart-cosim build                 # build/fmus/*.fmu, build/StewartIsolation.ssp
@@ -278,6 +281,7 @@ def _add_build(sub) -> argparse.ArgumentParser:
     p.add_argument("--out", default=str(DEFAULT_BUILD), metavar="OUT", help="output folder (default: %(default)s)")
     p.add_argument("--force", action="store_true", help="rebuild every FMU even if its sources are unchanged")
     p.add_argument("--no-validate", action="store_true", help="skip the validation of the packed system")
+    p.add_argument("--no-native", action="store_true", help="do not build the native FMUs")
     p.set_defaults(func=_cmd_build)
     return p
 
@@ -302,10 +306,26 @@ def _cmd_build(args) -> int:
             _say(f"built       {_rel(fmus[name])}  ({time.perf_counter() - t0:.1f} s)")
     ssp = pack_folder(SSP_SOURCE, out / PACKAGE_NAME, fmus)
     _say(f"packed      {_rel(ssp)}  (from {_rel(SSP_SOURCE)})")
+    if not args.no_native:
+        _build_native(fmu_dir, args.force)
     if args.no_validate:
         return EXIT_OK
     report = check_system(ssp, out)
     return _print_report(report)
+
+
+def _build_native(fmu_dir: Path, force: bool) -> None:
+    from .native import CompilerNotFound
+    from .native_fmus import NATIVE_SOURCES, build_native_fmu
+
+    for name in NATIVE_SOURCES:
+        t0 = time.perf_counter()
+        try:
+            fmu = build_native_fmu(name, fmu_dir, force=force)
+        except CompilerNotFound as e:
+            _say(f"skipped     the native FMUs ({', '.join(NATIVE_SOURCES)}): {e}")
+            return
+        _say(f"native      {_rel(fmu)}  ({time.perf_counter() - t0:.1f} s)")
 
 
 # --------------------------------------------------------------------------- run
