@@ -48,6 +48,8 @@ from .tree import TREE_ROOT as SOURCE_ROOT  # the clone, or the tree installed w
 
 #: the FMI layer compiled into every FMU, and the interpreter probe it runs
 PYFMU_SOURCE = SOURCE_ROOT / "fmus" / "pyfmu" / "pyfmu_fmi2.c"
+#: the part of the FMI layer that the Python and the native FMUs share
+FMI2_BASE = (SOURCE_ROOT / "fmus" / "common" / "fmi2_base.c", SOURCE_ROOT / "fmus" / "common" / "fmi2_base.h")
 PYFMU_PROBE = SOURCE_ROOT / "fmus" / "pyfmu" / "probe.py"
 #: units a native FMU may use beyond the slaves' (stewart_slavekit.UNIT_DEFINITIONS): base-unit exponents, factor
 UNIT_EXPONENTS = {"mN": ({"kg": 1, "m": 1, "s": -2}, 1e-3)}
@@ -118,7 +120,7 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
     except CompilerNotFound:
         cc = "no compiler"
     h = hashlib.sha256(f"{pythonfmu.__version__} {__version__} {sys.prefix} {sys.version} {binary} {cc}".encode())
-    extra = [PYFMU_SOURCE, PYFMU_PROBE]
+    extra = [PYFMU_SOURCE, PYFMU_PROBE, *FMI2_BASE]
     if src.name == "StewartPlatform":  # its nonlinear mode steps in the compiled, generated dynamics
         extra += [SOURCE_ROOT / "fmus" / "native" / "plant_core.c", SOURCE_ROOT / "fmus" / "native" / "plant_core.h"]
     for p in src.paths() + extra:
@@ -290,14 +292,14 @@ def _pyfmu_cfg(module: str, klass: str, guid: str, record: Dict[str, str]) -> st
     return "\n".join(lines) + "\n"
 
 
-_SOURCES_README = """The FMI 2.0 co-simulation layer of this FMU: pyfmu_fmi2.c, written for stewart-cosim.
+_SOURCES_README = """The FMI 2.0 co-simulation layer of this FMU: pyfmu_fmi2.c and fmi2_base.c/.h, written for stewart-cosim.
 
 It implements the FMI functions over the Python slave in resources/ and needs only the
 FMI 2.0 headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h of the
 standard) to compile; it finds Python at run time (resources/pyfmu.cfg, or the
 environment variable STEWART_COSIM_PYTHON naming a Python executable).
 
-    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden -I<FMI 2.0 headers> pyfmu_fmi2.c \\
+    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden -I. -I<FMI 2.0 headers> pyfmu_fmi2.c fmi2_base.c \\
        -o ../binaries/linux64/{model}.so -ldl -lpthread
 
 POSIX only (dlopen, popen): Windows needs a port of the dynamic loading and is not provided.
@@ -346,8 +348,8 @@ def attach_pyfmu(fmu: Path | str, cache_dir: Path | str | None = None, python: s
     model = cs.get("modelIdentifier")
     tool = root.get("generationTool", "")
     try:
-        lib = compile_shared([PYFMU_SOURCE], Path(cache_dir or fmu.parent / ".pyfmu"), "pyfmu_fmi2",
-                             include_dirs=[fmi_headers("2")],
+        lib = compile_shared([PYFMU_SOURCE, FMI2_BASE[0]], Path(cache_dir or fmu.parent / ".pyfmu"), "pyfmu_fmi2",
+                             include_dirs=[fmi_headers("2"), FMI2_BASE[0].parent],
                              libraries=["dl", "pthread"] if sys.platform.startswith("linux") else [])
     except CompilerNotFound as e:
         if strict:
@@ -374,6 +376,8 @@ def attach_pyfmu(fmu: Path | str, cache_dir: Path | str | None = None, python: s
         "modelDescription.xml": _xml(root),
         f"binaries/{_platform_dir()}/{model}{ext}": lib.read_bytes(),
         "sources/pyfmu_fmi2.c": PYFMU_SOURCE.read_bytes(),
+        "sources/fmi2_base.c": FMI2_BASE[0].read_bytes(),
+        "sources/fmi2_base.h": FMI2_BASE[1].read_bytes(),
         "sources/README.txt": _SOURCES_README.format(model=model).encode(),
         "resources/pyfmu.cfg": _pyfmu_cfg(module, klass, root.get("guid"), record).encode(),
         "resources/pyfmu_probe.py": PYFMU_PROBE.read_bytes(),

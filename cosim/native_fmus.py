@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
 
-from .build import SOURCE_ROOT, BuildError, _platform_dir, _xml, build_fmu, check_fmu
+from .build import FMI2_BASE, SOURCE_ROOT, BuildError, _platform_dir, _xml, build_fmu, check_fmu
 
 __all__ = ["NativeSource", "NATIVE_SOURCES", "build_native_fmu", "build_native_all", "vars_header"]
 
@@ -231,9 +231,9 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
         except ImportError as e:
             raise BuildError(f"native FMU {name}: the dynamics generator needs CasADi ({e}); pip install casadi") from e
         generated = list(gen.paths)
-    c_sources = [NATIVE_DIR / f for f in src.sources]
+    c_sources = [NATIVE_DIR / f for f in src.sources] + [FMI2_BASE[0]]
     h = hashlib.sha256()
-    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + generated:
+    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated:
         h.update(f.name.encode() + f.read_bytes())
     with zipfile.ZipFile(twin) as z:
         h.update(z.read("modelDescription.xml"))
@@ -249,13 +249,14 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     (work / "platform_params.h").write_text(_platform_offsets())
     gen_c = [p for p in generated if p.suffix == ".c"]
     lib = compile_shared(c_sources + gen_c, work / "lib", name,
-                         include_dirs=[work, NATIVE_DIR, fmi_headers("2")] + sorted({p.parent for p in generated}),
+                         include_dirs=[work, NATIVE_DIR, FMI2_BASE[0].parent, fmi_headers("2")]
+                         + sorted({p.parent for p in generated}),
                          libraries=["m"], defines=src.defines)
     fmu = out_dir / f"{name}.fmu"
     files = {"modelDescription.xml": _xml(root),
              f"binaries/{_platform_dir()}/{name}{'.dylib' if sys.platform == 'darwin' else '.so'}": lib.read_bytes()}
-    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + generated + [work / "native_vars.h",
-                                                                       work / "platform_params.h"]:
+    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated + [work / "native_vars.h",
+                                                                                         work / "platform_params.h"]:
         files[f"sources/{f.name}"] = f.read_bytes()
     files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c]).encode()
     tmp = fmu.with_suffix(".fmu.tmp")

@@ -20,6 +20,9 @@
  * - logging through the host's callback, '%' doubled so that hosts that format the
  *   message and hosts that do not both show it as it is.
  *
+ * What it shares with the Python FMUs' layer (state machine refusals, logging, the doStep
+ * checks, status inquiries and the unsupported functions) is in fmus/common/fmi2_base.c.
+ *
  * C99, libc only; no dynamic memory after fmi2Instantiate except for FMU states.
  */
 #include <math.h>
@@ -30,6 +33,7 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_base.h"
 #include "native_model.h"
 #include "native_vars.h"
 
@@ -39,16 +43,8 @@ ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n);
 ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
 ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
 
-typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_STEP_FAILED, ST_TERMINATED, ST_ERROR } Mode;
-static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode",
-                                         "step failed (after fmi2Discard)", "terminated", "error"};
-
 typedef struct {
-    char name[256];
-    fmi2CallbackFunctions cb;
-    int logging_on;
-    Mode mode;
-    double time;
+    Fmi2Base b; /* name, callbacks, logging, FMI state, time (fmi2_base.h); first member */
     Values v;
     Values v_backup;
     unsigned char *model;
@@ -100,61 +96,22 @@ static int check_parameters(const Values *v, int bounds, char *msg, size_t n)
     return 1;
 }
 
-/* ------------------------------------------------------------------ logging */
-static void logf_(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
-{
-    char buf[4096], esc[8192];
-    va_list ap;
-    if (!c || !c->cb.logger) return;
-    if (status == fmi2OK && !c->logging_on) return;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
-    va_end(ap);
-    size_t j = 0;
-    for (const char *p = buf; *p && j + 2 < sizeof esc; p++) {
-        if (*p == '%') esc[j++] = '%';
-        esc[j++] = *p;
-    }
-    esc[j] = 0;
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, esc);
-}
-
-#define ERR(c, ...) logf_((c), fmi2Error, "logStatusError", __VA_ARGS__)
-
-static int allowed(Instance *c, const char *fn, unsigned mask)
-{
-    if (mask & (1u << c->mode)) return 1;
-    ERR(c, "%s is not allowed in the %s state%s", fn, MODE_NAMES[c->mode],
-        c->mode == ST_ERROR ? " (after an error only fmi2Get*, fmi2SetFMUstate, fmi2Reset and fmi2FreeInstance are)"
-                            : "");
-    return 0;
-}
-
-#define M(s) (1u << (s))
-#define CAN_SET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED))
-#define CAN_GET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED) | M(ST_TERMINATED) | M(ST_ERROR))
-#define CAN_STATE CAN_GET
-#define CHECK(c, fn, mask)                                                               \
-    Instance *c = (Instance *)(c##_);                                                    \
-    if (!c) return fmi2Error;                                                            \
-    if (!allowed(c, fn, mask)) return fmi2Error
+#define ERR(c, ...) FMI2_ERROR(c, __VA_ARGS__)
+#define CHECK(c, fn, mask) FMI2_CHECK(Instance, c, fn, mask)
 
 static fmi2Status report(Instance *c, const char *fn, ModelStatus s)
 {
     if (s == MODEL_OK) return fmi2OK;
     if (s == MODEL_DISCARD) {
-        logf_(c, fmi2Discard, "logStatusDiscard", "%s", c->msg);
+        fmi2_log(&c->b, fmi2Discard, "logStatusDiscard", "%s", c->msg);
         return fmi2Discard;
     }
     ERR(c, "%s: %s", fn, c->msg);
-    c->mode = ST_ERROR;
+    c->b.mode = ST_ERROR;
     return fmi2Error;
 }
 
 /* ------------------------------------------------------------------ lifecycle */
-FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
-
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                           fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -163,9 +120,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     (void)fmuResourceLocation;
     (void)visible;
     memset(&tmp, 0, sizeof tmp);
-    snprintf(tmp.name, sizeof tmp.name, "%s", instanceName ? instanceName : "?");
-    if (functions) tmp.cb = *functions;
-    tmp.logging_on = loggingOn;
+    fmi2_base_init(&tmp.b, instanceName, functions, loggingOn);
     if (fmuType != fmi2CoSimulation) {
         ERR(&tmp, "fmi2Instantiate: %s supports co-simulation only (fmuType = %d)", MODEL_IDENTIFIER_STR, (int)fmuType);
         return NULL;
@@ -191,7 +146,6 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     c->model = m;
     c->model_backup = mb;
     c->model_bytes = nb;
-    c->mode = ST_INSTANTIATED;
     set_defaults(&c->v);
     return c;
 }
@@ -205,54 +159,44 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
     free(c);
 }
 
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c_, fmi2Boolean loggingOn, size_t nCategories,
-                                           const fmi2String categories[])
-{
-    Instance *c = (Instance *)c_;
-    (void)nCategories; (void)categories;
-    if (!c) return fmi2Error;
-    c->logging_on = loggingOn;
-    return fmi2OK;
-}
-
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c_, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    CHECK(c, "fmi2SetupExperiment", M(ST_INSTANTIATED));
+    CHECK(c, "fmi2SetupExperiment", FMI2_MODE(ST_INSTANTIATED));
     (void)toleranceDefined; (void)tolerance;
     if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
         ERR(c, "fmi2SetupExperiment: startTime = %g, stopTime = %g: need a finite start time and stopTime >= "
                "startTime", startTime, stopTime);
         return fmi2Error;
     }
-    c->time = startTime;
+    c->b.time = startTime;
     return fmi2OK;
 }
 
 FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c_)
 {
-    CHECK(c, "fmi2EnterInitializationMode", M(ST_INSTANTIATED));
-    c->mode = ST_INIT;
+    CHECK(c, "fmi2EnterInitializationMode", FMI2_MODE(ST_INSTANTIATED));
+    c->b.mode = ST_INIT;
     return fmi2OK;
 }
 
 FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
 {
-    CHECK(c, "fmi2ExitInitializationMode", M(ST_INIT));
+    CHECK(c, "fmi2ExitInitializationMode", FMI2_MODE(ST_INIT));
     c->msg[0] = 0;
     /* finite first; then the model's own checks (its messages say the most); then the bounds */
     ModelStatus ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
-                         ? model_initialize(&c->v, c->model, c->time, c->msg, sizeof c->msg) : MODEL_ERROR;
+                         ? model_initialize(&c->v, c->model, c->b.time, c->msg, sizeof c->msg) : MODEL_ERROR;
     if (ms == MODEL_OK && !check_parameters(&c->v, 1, c->msg, sizeof c->msg)) ms = MODEL_ERROR;
     fmi2Status s = report(c, "fmi2ExitInitializationMode", ms);
-    if (s == fmi2OK) c->mode = ST_STEP;
+    if (s == fmi2OK) c->b.mode = ST_STEP;
     return s;
 }
 
 FMI2_Export fmi2Status fmi2Terminate(fmi2Component c_)
 {
-    CHECK(c, "fmi2Terminate", M(ST_STEP) | M(ST_STEP_FAILED));
-    c->mode = ST_TERMINATED;
+    CHECK(c, "fmi2Terminate", FMI2_MODE(ST_STEP) | FMI2_MODE(ST_STEP_FAILED));
+    c->b.mode = ST_TERMINATED;
     return fmi2OK;
 }
 
@@ -262,8 +206,8 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c_)
     if (!c) return fmi2Error;
     memset(c->model, 0, c->model_bytes);
     set_defaults(&c->v);
-    c->mode = ST_INSTANTIATED;
-    c->time = 0.0;
+    c->b.mode = ST_INSTANTIATED;
+    c->b.time = 0.0;
     return fmi2OK;
 }
 
@@ -290,11 +234,11 @@ static int settable(Instance *c, const char *fn, fmi2ValueReference vr, const Na
     if (var->causality == C_INPUT) ok = 1;
     else if (var->causality == C_PARAMETER && var->variability == V_TUNABLE) ok = 1;
     else if (var->causality == C_PARAMETER && var->variability == V_FIXED)
-        ok = c->mode == ST_INSTANTIATED || c->mode == ST_INIT;
+        ok = c->b.mode == ST_INSTANTIATED || c->b.mode == ST_INIT;
     else ok = 0;
     if (!ok)
         ERR(c, "%s: %s (value reference %u) cannot be set in the %s state (%s)", fn, var->name, (unsigned)vr,
-            MODE_NAMES[c->mode],
+            FMI2_MODE_NAMES[c->b.mode],
             var->causality == C_PARAMETER ? "a fixed parameter: set it before fmi2ExitInitializationMode"
                                           : "only inputs and parameters can be set");
     return ok;
@@ -302,14 +246,14 @@ static int settable(Instance *c, const char *fn, fmi2ValueReference vr, const Na
 
 static fmi2Status prepare_get(Instance *c)
 {
-    if (c->mode != ST_INIT) return fmi2OK;
+    if (c->b.mode != ST_INIT) return fmi2OK;
     c->msg[0] = 0;
     return report(c, "fmi2GetReal", model_initial_outputs(&c->v, c->model, c->msg, sizeof c->msg));
 }
 
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
-    CHECK(c, "fmi2GetReal", CAN_GET);
+    CHECK(c, "fmi2GetReal", FMI2_CAN_GET);
     for (size_t i = 0; i < nvr; i++)
         if (!variable(c, "fmi2GetReal", vr[i], T_REAL)) return fmi2Error;
     fmi2Status s = prepare_get(c);
@@ -320,7 +264,7 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr
 
 FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    CHECK(c, "fmi2GetInteger", CAN_GET);
+    CHECK(c, "fmi2GetInteger", FMI2_CAN_GET);
     for (size_t i = 0; i < nvr; i++) {
         if (!variable(c, "fmi2GetInteger", vr[i], T_INTEGER)) return fmi2Error;
         value[i] = c->v.i[vr[i]];
@@ -330,7 +274,7 @@ FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference
 
 FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
-    CHECK(c, "fmi2GetBoolean", CAN_GET);
+    CHECK(c, "fmi2GetBoolean", FMI2_CAN_GET);
     for (size_t i = 0; i < nvr; i++) {
         if (!variable(c, "fmi2GetBoolean", vr[i], T_BOOLEAN)) return fmi2Error;
         value[i] = c->v.i[vr[i]] ? fmi2True : fmi2False;
@@ -340,7 +284,7 @@ FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference
 
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
-    CHECK(c, "fmi2GetString", CAN_GET);
+    CHECK(c, "fmi2GetString", FMI2_CAN_GET);
     for (size_t i = 0; i < nvr; i++) {
         const NativeVariable *var = variable(c, "fmi2GetString", vr[i], T_STRING);
         if (!var) return fmi2Error;
@@ -351,7 +295,7 @@ FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference 
 
 FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
-    CHECK(c, "fmi2SetReal", CAN_SET);
+    CHECK(c, "fmi2SetReal", FMI2_CAN_SET);
     for (size_t i = 0; i < nvr; i++) {
         const NativeVariable *var = variable(c, "fmi2SetReal", vr[i], T_REAL);
         if (!var || !settable(c, "fmi2SetReal", vr[i], var)) return fmi2Error;
@@ -363,7 +307,7 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                       const fmi2Integer value[])
 {
-    CHECK(c, "fmi2SetInteger", CAN_SET);
+    CHECK(c, "fmi2SetInteger", FMI2_CAN_SET);
     for (size_t i = 0; i < nvr; i++) {
         const NativeVariable *var = variable(c, "fmi2SetInteger", vr[i], T_INTEGER);
         if (!var || !settable(c, "fmi2SetInteger", vr[i], var)) return fmi2Error;
@@ -375,7 +319,7 @@ FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                       const fmi2Boolean value[])
 {
-    CHECK(c, "fmi2SetBoolean", CAN_SET);
+    CHECK(c, "fmi2SetBoolean", FMI2_CAN_SET);
     for (size_t i = 0; i < nvr; i++) {
         const NativeVariable *var = variable(c, "fmi2SetBoolean", vr[i], T_BOOLEAN);
         if (!var || !settable(c, "fmi2SetBoolean", vr[i], var)) return fmi2Error;
@@ -387,7 +331,7 @@ FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                      const fmi2String value[])
 {
-    CHECK(c, "fmi2SetString", CAN_SET);
+    CHECK(c, "fmi2SetString", FMI2_CAN_SET);
     for (size_t i = 0; i < nvr; i++) {
         const NativeVariable *var = variable(c, "fmi2SetString", vr[i], T_STRING);
         if (!var || !settable(c, "fmi2SetString", vr[i], var)) return fmi2Error;
@@ -406,50 +350,35 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
                                   fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK(c, "fmi2DoStep", M(ST_STEP) | M(ST_STEP_FAILED));
+    CHECK(c, "fmi2DoStep", FMI2_MODE(ST_STEP) | FMI2_MODE(ST_STEP_FAILED));
     const double t = currentCommunicationPoint, h = communicationStepSize;
-    if (!(h > 0.0) || !isfinite(h)) {
-        ERR(c, "fmi2DoStep at t = %.17g s: communicationStepSize = %g; it must be a positive number", t, h);
-        return fmi2Error;
-    }
-    const double scale = fabs(c->time) > h ? fabs(c->time) : h;
-    if (!(fabs(t - c->time) <= 1e-9 * scale)) {
-        ERR(c, "fmi2DoStep: currentCommunicationPoint = %.17g s, but the FMU is at t = %.17g s (the end of its last "
-               "step); steps must follow each other unless a state is restored with fmi2SetFMUstate", t, c->time);
-        return fmi2Error;
-    }
+    if (!fmi2_step_arguments_ok(&c->b, t, h)) return fmi2Error;
     /* a refused step leaves no trace: keep a copy to restore */
     memcpy(&c->v_backup, &c->v, sizeof c->v);
     memcpy(c->model_backup, c->model, c->model_bytes);
     c->msg[0] = 0;
     ModelStatus ms = model_step(&c->v, c->model, t, h, c->msg, sizeof c->msg);
     if (ms == MODEL_OK) {
-        c->time = t + h;
-        c->mode = ST_STEP;
+        c->b.time = t + h;
+        c->b.mode = ST_STEP;
         return fmi2OK;
     }
     memcpy(&c->v, &c->v_backup, sizeof c->v);
     memcpy(c->model, c->model_backup, c->model_bytes);
-    if (ms == MODEL_DISCARD) c->mode = ST_STEP_FAILED;
+    if (ms == MODEL_DISCARD) c->b.mode = ST_STEP_FAILED;
     return report(c, "fmi2DoStep", ms);
-}
-
-FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c_)
-{
-    CHECK(c, "fmi2CancelStep", 0u);
-    return fmi2Error;
 }
 
 /* ------------------------------------------------------------------ FMU state */
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 {
-    CHECK(c, "fmi2GetFMUstate", CAN_STATE & ~M(ST_ERROR));
+    CHECK(c, "fmi2GetFMUstate", FMI2_CAN_STATE & ~FMI2_MODE(ST_ERROR));
     if (!FMUstate) { ERR(c, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
     StateHead *st = *FMUstate ? (StateHead *)*FMUstate : malloc(sizeof(StateHead) + c->model_bytes);
     if (!st) { ERR(c, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
     st->magic = STATE_MAGIC;
-    st->mode = (int32_t)c->mode;
-    st->time = c->time;
+    st->mode = (int32_t)c->b.mode;
+    st->time = c->b.time;
     memcpy(&st->v, &c->v, sizeof c->v);
     memcpy((unsigned char *)(st + 1), c->model, c->model_bytes);
     *FMUstate = st;
@@ -458,11 +387,11 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
 {
-    CHECK(c, "fmi2SetFMUstate", CAN_STATE);
+    CHECK(c, "fmi2SetFMUstate", FMI2_CAN_STATE);
     const StateHead *st = (const StateHead *)FMUstate;
     if (!st || st->magic != STATE_MAGIC) { ERR(c, "fmi2SetFMUstate: not a state of this FMU"); return fmi2Error; }
-    c->mode = (Mode)st->mode;
-    c->time = st->time;
+    c->b.mode = (Fmi2Mode)st->mode;
+    c->b.time = st->time;
     memcpy(&c->v, &st->v, sizeof c->v);
     memcpy(c->model, (const unsigned char *)(st + 1), c->model_bytes);
     return fmi2OK;
@@ -481,7 +410,7 @@ FMI2_Export fmi2Status fmi2FreeFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate FMUstate, size_t *size)
 {
-    CHECK(c, "fmi2SerializedFMUstateSize", CAN_STATE);
+    CHECK(c, "fmi2SerializedFMUstateSize", FMI2_CAN_STATE);
     (void)FMUstate;
     if (!size) return fmi2Error;
     *size = sizeof(StateHead) + c->model_bytes;
@@ -491,7 +420,7 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                              size_t size)
 {
-    CHECK(c, "fmi2SerializeFMUstate", CAN_STATE);
+    CHECK(c, "fmi2SerializeFMUstate", FMI2_CAN_STATE);
     const size_t need = sizeof(StateHead) + c->model_bytes;
     if (!FMUstate || !serializedState || size < need) {
         ERR(c, "fmi2SerializeFMUstate: need a state and a buffer of %zu bytes (got %zu)", need, size);
@@ -504,7 +433,7 @@ FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUs
 FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte serializedState[], size_t size,
                                                fmi2FMUstate *FMUstate)
 {
-    CHECK(c, "fmi2DeSerializeFMUstate", CAN_STATE);
+    CHECK(c, "fmi2DeSerializeFMUstate", FMI2_CAN_STATE);
     const size_t need = sizeof(StateHead) + c->model_bytes;
     uint32_t magic = 0;
     if (serializedState && size >= sizeof magic) memcpy(&magic, serializedState, sizeof magic);
@@ -517,79 +446,4 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte 
     memcpy(st, serializedState, need);
     *FMUstate = st;
     return fmi2OK;
-}
-
-/* ------------------------------------------------------------------ status and the rest */
-FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Status *value)
-{
-    Instance *c = (Instance *)c_;
-    (void)value;
-    if (!c) return fmi2Error;
-    ERR(c, "fmi2GetStatus(%d): not supported (doStep never returns fmi2Pending)", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Real *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    if (s == fmi2LastSuccessfulTime && value) { *value = c->time; return fmi2OK; }
-    ERR(c, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is available", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Integer *value)
-{
-    Instance *c = (Instance *)c_;
-    (void)value;
-    if (!c) return fmi2Error;
-    ERR(c, "fmi2GetIntegerStatus(%d): not supported", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    if (s == fmi2Terminated && value) { *value = fmi2False; return fmi2OK; }
-    ERR(c, "fmi2GetBooleanStatus(%d): only fmi2Terminated is available", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c_, const fmi2StatusKind s, fmi2String *value)
-{
-    Instance *c = (Instance *)c_;
-    (void)value;
-    if (!c) return fmi2Error;
-    ERR(c, "fmi2GetStringStatus(%d): not supported", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c_, const fmi2ValueReference vUnknown_ref[],
-                                                    size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                                    size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    if (c) ERR(c, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative is false)");
-    return fmi2Error;
-}
-
-FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
-                                                   const fmi2Integer order[], const fmi2Real value[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vr; (void)nvr; (void)order; (void)value;
-    if (c) ERR(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs is false; the plant takes "
-                  "base.velocity ... base.snap as inputs instead)");
-    return fmi2Error;
-}
-
-FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
-                                                    const fmi2Integer order[], fmi2Real value[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vr; (void)nvr; (void)order; (void)value;
-    if (c) ERR(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder is 0)");
-    return fmi2Error;
 }

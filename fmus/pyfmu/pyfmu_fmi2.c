@@ -36,9 +36,12 @@
  *   `_pyfmu_real_access`) are read and written in place, without entering Python:
  *   getReal in step mode and setReal of inputs cost no interpreter call.
  *
- * Build (done by `stewart-cosim build`, cosim/native.py):
- *   cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden -I<fmpy>/c-code \
- *      pyfmu_fmi2.c -o <modelIdentifier>.so -ldl
+ * What it shares with the native FMUs' layer (state machine refusals, logging, the doStep
+ * checks, status inquiries and the unsupported functions) is in fmus/common/fmi2_base.c.
+ *
+ * Build (done by `stewart-cosim build`, cosim/build.py):
+ *   cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden -I<fmpy>/c-code -I../common \
+ *      pyfmu_fmi2.c ../common/fmi2_base.c -o <modelIdentifier>.so -ldl -lpthread
  * The FMI 2.0 headers are the standard's, as fmpy ships them (fmpy/c-code).
  * Windows: the dynamic-loading calls are POSIX (dlopen, dlsym, popen); a Windows
  * build needs LoadLibrary/GetProcAddress in their place and is not provided.
@@ -58,6 +61,7 @@
 #include <wchar.h>
 
 #include "fmi2Functions.h"
+#include "fmi2_base.h"
 
 /* ------------------------------------------------------------------ Python, by hand
  * Opaque types and the stable-ABI functions we call, resolved at run time. */
@@ -130,20 +134,13 @@ static struct {
 static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* ------------------------------------------------------------------ instance */
-typedef enum { ST_INSTANTIATED, ST_INIT, ST_STEP, ST_STEP_FAILED, ST_TERMINATED, ST_ERROR, ST_FATAL } Mode;
-static const char *const MODE_NAMES[] = {"instantiated", "initialization mode", "step mode",
-                                         "step failed (after fmi2Discard)", "terminated", "error", "fatal"};
 
 typedef struct {
-    char *name;
+    Fmi2Base b;         /* name, callbacks, logging, FMI state, time (fmi2_base.h); first member */
     char *resources;    /* resources folder (a path) */
     char *module;       /* slave module and class, from pyfmu.cfg */
     char *klass;
-    fmi2CallbackFunctions cb;
-    int logging_on;
     int visible;
-    Mode mode;
-    double time;        /* the FMU's time: start time, then the end of the last completed step */
     double start, stop, tolerance;
     int stop_defined, tolerance_defined;
     PyObject *inst;     /* the slave instance and its methods */
@@ -164,33 +161,10 @@ typedef struct {
 typedef struct {         /* an fmi2FMUstate */
     PyObject *py;
     double time;
-    Mode mode;
+    Fmi2Mode mode;
 } State;
 
-/* ------------------------------------------------------------------ logging */
-static void logmsg(Instance *c, fmi2Status status, const char *category, const char *fmt, ...)
-{
-    char buf[4096];
-    va_list ap;
-    if (!c || !c->cb.logger) return;
-    if (status == fmi2OK && !c->logging_on) return;
-    va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
-    va_end(ap);
-    /* The message is passed as the format, '%' doubled: hosts that format it (as FMI 2.0
-     * says they do) print it as it is, and hosts that do not (a plain ctypes callback) still
-     * get the text, not a bare "%s". */
-    char esc[2 * sizeof buf];
-    size_t j = 0;
-    for (const char *p = buf; *p && j + 2 < sizeof esc; p++) {
-        if (*p == '%') esc[j++] = '%';
-        esc[j++] = *p;
-    }
-    esc[j] = 0;
-    c->cb.logger(c->cb.componentEnvironment, c->name, status, category, esc);
-}
-
-#define LOG_ERROR(c, ...) logmsg((c), fmi2Error, "logStatusError", __VA_ARGS__)
+#define LOG_ERROR(c, ...) FMI2_ERROR(c, __VA_ARGS__)
 
 /* ------------------------------------------------------------------ small helpers */
 static char *dupstr(const char *s)
@@ -398,7 +372,7 @@ static int python_alive(void)
     return 1;
 }
 
-#define failed_status(c) ((c)->mode == ST_FATAL ? fmi2Fatal : fmi2Error)
+#define failed_status(c) ((c)->b.mode == ST_FATAL ? fmi2Fatal : fmi2Error)
 #define DECREF(o) do { if (o) { py.Py_DecRef((PyObject *)(o)); (o) = NULL; } } while (0)
 
 /* A new reference to None (the stable ABI has no Py_None to take the address of portably). */
@@ -426,7 +400,7 @@ static void drain_log(Instance *c)
         PyObject *ms = msg ? py.PyObject_Str(msg) : NULL, *mb = ms ? py.PyUnicode_AsUTF8String(ms) : NULL;
         if (py.PyErr_Occurred()) py.PyErr_Clear();
         if (status < fmi2OK || status > fmi2Pending) status = fmi2OK;
-        logmsg(c, (fmi2Status)status, cb ? py.PyBytes_AsString(cb) : "logAll", "%s", mb ? py.PyBytes_AsString(mb) : "");
+        fmi2_log(&c->b, (fmi2Status)status, cb ? py.PyBytes_AsString(cb) : "logAll", "%s", mb ? py.PyBytes_AsString(mb) : "");
         DECREF(st); DECREF(cat); DECREF(msg); DECREF(cs); DECREF(cb); DECREF(ms); DECREF(mb);
     }
     py.PyList_SetSlice(c->log_queue, 0, k, NULL);
@@ -463,8 +437,8 @@ static fmi2Status py_failure(Instance *c, const char *function)
     char text[3000];
     fmi2Status status = exception_text(text, sizeof text);
     drain_log(c);
-    logmsg(c, status, status == fmi2Fatal ? "logStatusFatal" : "logStatusError", "%s: %s", function, text);
-    c->mode = status == fmi2Fatal ? ST_FATAL : ST_ERROR;
+    fmi2_log(&c->b, status, status == fmi2Fatal ? "logStatusFatal" : "logStatusError", "%s: %s", function, text);
+    c->b.mode = status == fmi2Fatal ? ST_FATAL : ST_ERROR;
     return status;
 }
 
@@ -543,7 +517,7 @@ static int create_slave(Instance *c, char *err, size_t n)
     PyObject *module = py.PyImport_ImportModule(c->module);
     PyObject *cls = module ? py.PyObject_GetAttrString(module, c->klass) : NULL;
     PyObject *args = py.PyTuple_New(0), *kwargs = py.PyDict_New();
-    PyObject *name = py.PyUnicode_FromString(c->name), *resources = py.PyUnicode_FromString(c->resources);
+    PyObject *name = py.PyUnicode_FromString(c->b.name), *resources = py.PyUnicode_FromString(c->resources);
     PyObject *visible = py.PyBool_FromLong(c->visible);
     if (cls) {
         py.PyDict_SetItemString(kwargs, "instance_name", name);
@@ -588,26 +562,7 @@ static PyObject *call(Instance *c, const char *function, const char *method, PyO
 /* ------------------------------------------------------------------ checks */
 #define GIL_ENTER PyGILState_STATE_ gil_ = py.PyGILState_Ensure()
 #define GIL_LEAVE py.PyGILState_Release(gil_)
-
-static int allowed(Instance *c, const char *function, unsigned mask)
-{
-    if (mask & (1u << c->mode)) return 1;
-    LOG_ERROR(c, "%s is not allowed in the %s state%s", function, MODE_NAMES[c->mode],
-              c->mode == ST_ERROR ? " (after an error only fmi2Get*, fmi2SetFMUstate, fmi2Reset and "
-                                    "fmi2FreeInstance are; see the earlier message)" : "");
-    return 0;
-}
-
-#define M(s) (1u << (s))
-/* After fmi2Discard the step changed nothing (the slaves refuse a step before they touch their state),
- * so inputs may be set and the step tried again, as the project's FMUs document. */
-#define CAN_SET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED))
-#define CAN_GET (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED) | M(ST_TERMINATED) | M(ST_ERROR))
-#define CAN_STATE (M(ST_INSTANTIATED) | M(ST_INIT) | M(ST_STEP) | M(ST_STEP_FAILED) | M(ST_TERMINATED) | M(ST_ERROR))
-#define CHECK(c, fn, mask)                                                               \
-    Instance *c = (Instance *)(c##_);                                                    \
-    if (!c) return fmi2Error;                                                            \
-    if (!allowed(c, fn, mask)) return fmi2Error
+#define CHECK(c, fn, mask) FMI2_CHECK(Instance, c, fn, mask)
 
 static int check_vrs(Instance *c, const char *function, const fmi2ValueReference vr[], size_t nvr)
 {
@@ -626,14 +581,14 @@ static int check_vrs(Instance *c, const char *function, const fmi2ValueReference
  * naming it, and leave the instance as it was. */
 static int check_settable(Instance *c, const char *function, const fmi2ValueReference vr[], size_t nvr)
 {
-    if (!c->fixed || c->mode == ST_INSTANTIATED || c->mode == ST_INIT) return 1;
+    if (!c->fixed || c->b.mode == ST_INSTANTIATED || c->b.mode == ST_INIT) return 1;
     for (size_t i = 0; i < nvr; i++)
         if (c->fixed[vr[i]]) {
             PyObject *n = py.PySequence_GetItem(c->names, (Py_ssize_t_)vr[i]);
             PyObject *b = n ? py.PyUnicode_AsUTF8String(n) : NULL;
             LOG_ERROR(c, "%s: %s (value reference %u) cannot be set in the %s state (a fixed parameter: set it "
                          "before fmi2ExitInitializationMode)", function, b ? py.PyBytes_AsString(b) : "?",
-                      (unsigned)vr[i], MODE_NAMES[c->mode]);
+                      (unsigned)vr[i], FMI2_MODE_NAMES[c->b.mode]);
             DECREF(n); DECREF(b);
             if (py.PyErr_Occurred()) py.PyErr_Clear();
             return 0;
@@ -642,18 +597,13 @@ static int check_settable(Instance *c, const char *function, const fmi2ValueRefe
 }
 
 /* ------------------------------------------------------------------ FMI 2.0 */
-FMI2_Export const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
-FMI2_Export const char *fmi2GetVersion(void) { return fmi2Version; }
-
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                           fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     Instance tmp;
     memset(&tmp, 0, sizeof tmp);
-    tmp.name = (char *)(instanceName ? instanceName : "?");
-    if (functions) tmp.cb = *functions;
-    tmp.logging_on = loggingOn;
+    fmi2_base_init(&tmp.b, instanceName, functions, loggingOn);
 #define FAIL(...) do { LOG_ERROR(&tmp, __VA_ARGS__); goto fail; } while (0)
     char err[3000] = "", path[PATH_MAX + 32], guid[128] = "";
     char *cfg = NULL, *resources = NULL;
@@ -678,14 +628,11 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     cfg_value(cfg, "module", module, sizeof module);
     cfg_value(cfg, "class", klass, sizeof klass);
     if (!*module || !*klass) FAIL("fmi2Instantiate: %s names no slave module and class", path);
-    c->name = dupstr(instanceName);
+    c->b = tmp.b;
     c->resources = resources; resources = NULL;
     c->module = dupstr(module);
     c->klass = dupstr(klass);
-    c->cb = tmp.cb;
-    c->logging_on = loggingOn;
     c->visible = visible;
-    c->mode = ST_INSTANTIATED;
     if (!ensure_python(cfg, c->resources, err, sizeof err)) FAIL("fmi2Instantiate: %s", err);
     GIL_ENTER;
     int created = create_slave(c, err, sizeof err);
@@ -696,7 +643,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
 fail:
     free(cfg);
     free(resources);
-    if (c) { free(c->name); free(c->resources); free(c->module); free(c->klass); free(c); }
+    if (c) { free(c->resources); free(c->module); free(c->klass); free(c); }
     return NULL;
 #undef FAIL
 }
@@ -710,31 +657,21 @@ FMI2_Export void fmi2FreeInstance(fmi2Component c_)
         drop_slave(c);
         GIL_LEAVE;
     }
-    free(c->pos); free(c->fast_set);
-    free(c->name); free(c->resources); free(c->module); free(c->klass);
+    free(c->pos); free(c->fast_set); free(c->fixed);
+    free(c->resources); free(c->module); free(c->klass);
     free(c);
-}
-
-FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c_, fmi2Boolean loggingOn, size_t nCategories,
-                                           const fmi2String categories[])
-{
-    Instance *c = (Instance *)c_;
-    (void)nCategories; (void)categories;
-    if (!c) return fmi2Error;
-    c->logging_on = loggingOn;
-    return fmi2OK;
 }
 
 FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c_, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                            fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    CHECK(c, "fmi2SetupExperiment", M(ST_INSTANTIATED));
+    CHECK(c, "fmi2SetupExperiment", FMI2_MODE(ST_INSTANTIATED));
     if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
         LOG_ERROR(c, "fmi2SetupExperiment: startTime = %g, stopTime = %g%s: need a finite start time and stopTime >= "
                   "startTime", startTime, stopTime, stopTimeDefined ? "" : " (undefined)");
         return fmi2Error;
     }
-    c->start = c->time = startTime;
+    c->start = c->b.time = startTime;
     c->stop = stopTime; c->stop_defined = stopTimeDefined;
     c->tolerance = tolerance; c->tolerance_defined = toleranceDefined;
     fmi2Status s = fmi2OK;
@@ -763,25 +700,25 @@ static fmi2Status simple_call(Instance *c, const char *function, const char *met
 
 FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c_)
 {
-    CHECK(c, "fmi2EnterInitializationMode", M(ST_INSTANTIATED));
+    CHECK(c, "fmi2EnterInitializationMode", FMI2_MODE(ST_INSTANTIATED));
     fmi2Status s = simple_call(c, "fmi2EnterInitializationMode", "enter_initialization_mode");
-    if (s == fmi2OK) c->mode = ST_INIT;
+    if (s == fmi2OK) c->b.mode = ST_INIT;
     return s;
 }
 
 FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
 {
-    CHECK(c, "fmi2ExitInitializationMode", M(ST_INIT));
+    CHECK(c, "fmi2ExitInitializationMode", FMI2_MODE(ST_INIT));
     fmi2Status s = simple_call(c, "fmi2ExitInitializationMode", "exit_initialization_mode");
-    if (s == fmi2OK) c->mode = ST_STEP;
+    if (s == fmi2OK) c->b.mode = ST_STEP;
     return s;
 }
 
 FMI2_Export fmi2Status fmi2Terminate(fmi2Component c_)
 {
-    CHECK(c, "fmi2Terminate", M(ST_STEP) | M(ST_STEP_FAILED));
+    CHECK(c, "fmi2Terminate", FMI2_MODE(ST_STEP) | FMI2_MODE(ST_STEP_FAILED));
     fmi2Status s = simple_call(c, "fmi2Terminate", "terminate");
-    if (s == fmi2OK) c->mode = ST_TERMINATED;
+    if (s == fmi2OK) c->b.mode = ST_TERMINATED;
     return s;
 }
 
@@ -796,11 +733,11 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c_)
     GIL_LEAVE;
     if (!ok) {
         LOG_ERROR(c, "fmi2Reset: %s", err);
-        c->mode = ST_ERROR;
+        c->b.mode = ST_ERROR;
         return fmi2Error;
     }
-    c->mode = ST_INSTANTIATED;
-    c->time = c->start = 0.0;
+    c->b.mode = ST_INSTANTIATED;
+    c->b.time = c->start = 0.0;
     return fmi2OK;
 }
 
@@ -840,9 +777,9 @@ static void conv_bool(PyObject *o, void *out, size_t i) { ((fmi2Boolean *)out)[i
 
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])
 {
-    CHECK(c, "fmi2GetReal", CAN_GET);
+    CHECK(c, "fmi2GetReal", FMI2_CAN_GET);
     if (!check_vrs(c, "fmi2GetReal", vr, nvr)) return fmi2Error;
-    if (c->values && c->mode != ST_INIT && c->mode != ST_INSTANTIATED) { /* in place, no interpreter call */
+    if (c->values && c->b.mode != ST_INIT && c->b.mode != ST_INSTANTIATED) { /* in place, no interpreter call */
         size_t i = 0;
         for (; i < nvr; i++) {
             if (vr[i] >= c->nvr || c->pos[vr[i]] < 0) break;
@@ -863,7 +800,7 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr
 
 FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
-    CHECK(c, "fmi2SetReal", CAN_SET);
+    CHECK(c, "fmi2SetReal", FMI2_CAN_SET);
     if (!check_vrs(c, "fmi2SetReal", vr, nvr)) return fmi2Error;
     if (c->values) { /* inputs in place; anything else (parameters) through the slave */
         size_t i = 0;
@@ -905,21 +842,21 @@ static fmi2Status get_other(Instance *c, const char *function, const char *metho
 
 FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[])
 {
-    CHECK(c, "fmi2GetInteger", CAN_GET);
+    CHECK(c, "fmi2GetInteger", FMI2_CAN_GET);
     if (!check_vrs(c, "fmi2GetInteger", vr, nvr)) return fmi2Error;
     return get_other(c, "fmi2GetInteger", "get_integer", vr, nvr, conv_int, value);
 }
 
 FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[])
 {
-    CHECK(c, "fmi2GetBoolean", CAN_GET);
+    CHECK(c, "fmi2GetBoolean", FMI2_CAN_GET);
     if (!check_vrs(c, "fmi2GetBoolean", vr, nvr)) return fmi2Error;
     return get_other(c, "fmi2GetBoolean", "get_boolean", vr, nvr, conv_bool, value);
 }
 
 FMI2_Export fmi2Status fmi2GetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
-    CHECK(c, "fmi2GetString", CAN_GET);
+    CHECK(c, "fmi2GetString", FMI2_CAN_GET);
     if (!check_vrs(c, "fmi2GetString", vr, nvr)) return fmi2Error;
     fmi2Status s = fmi2OK;
     GIL_ENTER;
@@ -980,7 +917,7 @@ static PyObject *make_str(const void *v, size_t i)
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                       const fmi2Integer value[])
 {
-    CHECK(c, "fmi2SetInteger", CAN_SET);
+    CHECK(c, "fmi2SetInteger", FMI2_CAN_SET);
     if (!check_vrs(c, "fmi2SetInteger", vr, nvr)) return fmi2Error;
     return set_other(c, "fmi2SetInteger", "set_integer", vr, nvr, make_int, value);
 }
@@ -988,7 +925,7 @@ FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c_, const fmi2ValueReference
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                       const fmi2Boolean value[])
 {
-    CHECK(c, "fmi2SetBoolean", CAN_SET);
+    CHECK(c, "fmi2SetBoolean", FMI2_CAN_SET);
     if (!check_vrs(c, "fmi2SetBoolean", vr, nvr)) return fmi2Error;
     return set_other(c, "fmi2SetBoolean", "set_boolean", vr, nvr, make_bool, value);
 }
@@ -996,7 +933,7 @@ FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c_, const fmi2ValueReference
 FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
                                      const fmi2String value[])
 {
-    CHECK(c, "fmi2SetString", CAN_SET);
+    CHECK(c, "fmi2SetString", FMI2_CAN_SET);
     if (!check_vrs(c, "fmi2SetString", vr, nvr)) return fmi2Error;
     return set_other(c, "fmi2SetString", "set_string", vr, nvr, make_str, value);
 }
@@ -1004,7 +941,7 @@ FMI2_Export fmi2Status fmi2SetString(fmi2Component c_, const fmi2ValueReference 
 /* ------------------------------------------------------------------ FMU state */
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 {
-    CHECK(c, "fmi2GetFMUstate", CAN_STATE & ~M(ST_ERROR));
+    CHECK(c, "fmi2GetFMUstate", FMI2_CAN_STATE & ~FMI2_MODE(ST_ERROR));
     if (!FMUstate) { LOG_ERROR(c, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
     State *st = *FMUstate ? (State *)*FMUstate : calloc(1, sizeof *st);
     if (!st) { LOG_ERROR(c, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
@@ -1014,8 +951,8 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
     if (r) {
         DECREF(st->py);
         st->py = r;
-        st->time = c->time;
-        st->mode = c->mode;
+        st->time = c->b.time;
+        st->mode = c->b.mode;
         *FMUstate = st;
     } else {
         s = failed_status(c);
@@ -1027,7 +964,7 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
 {
-    CHECK(c, "fmi2SetFMUstate", CAN_STATE);
+    CHECK(c, "fmi2SetFMUstate", FMI2_CAN_STATE);
     State *st = (State *)FMUstate;
     if (!st || !st->py) { LOG_ERROR(c, "fmi2SetFMUstate: not a state of this FMU (NULL or freed)"); return fmi2Error; }
     fmi2Status s = fmi2OK;
@@ -1035,11 +972,11 @@ FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
     PyObject *args = py.PyTuple_New(1);
     py.Py_IncRef(st->py);
     py.PyTuple_SetItem(args, 0, st->py);
-    Mode before = c->mode;
-    c->mode = st->mode; /* call() may set ST_ERROR */
+    Fmi2Mode before = c->b.mode;
+    c->b.mode = st->mode; /* call() may set ST_ERROR */
     PyObject *r = call(c, "fmi2SetFMUstate", "_set_fmu_state", args);
-    if (r) c->time = st->time;
-    else { s = failed_status(c); if (c->mode != ST_ERROR && c->mode != ST_FATAL) c->mode = before; }
+    if (r) c->b.time = st->time;
+    else { s = failed_status(c); if (c->b.mode != ST_ERROR && c->b.mode != ST_FATAL) c->b.mode = before; }
     DECREF(r);
     GIL_LEAVE;
     return s;
@@ -1080,7 +1017,7 @@ static PyObject *state_bytes(Instance *c, const char *function, State *st)
 
 FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate FMUstate, size_t *size)
 {
-    CHECK(c, "fmi2SerializedFMUstateSize", CAN_STATE);
+    CHECK(c, "fmi2SerializedFMUstateSize", FMI2_CAN_STATE);
     State *st = (State *)FMUstate;
     if (!st || !st->py || !size) { LOG_ERROR(c, "fmi2SerializedFMUstateSize: NULL state or size"); return fmi2Error; }
     fmi2Status s = fmi2OK;
@@ -1096,7 +1033,7 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate
 FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
                                              size_t size)
 {
-    CHECK(c, "fmi2SerializeFMUstate", CAN_STATE);
+    CHECK(c, "fmi2SerializeFMUstate", FMI2_CAN_STATE);
     State *st = (State *)FMUstate;
     if (!st || !st->py || !serializedState) { LOG_ERROR(c, "fmi2SerializeFMUstate: NULL state or buffer"); return fmi2Error; }
     fmi2Status s = fmi2OK;
@@ -1126,7 +1063,7 @@ FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUs
 FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte serializedState[], size_t size,
                                                fmi2FMUstate *FMUstate)
 {
-    CHECK(c, "fmi2DeSerializeFMUstate", CAN_STATE);
+    CHECK(c, "fmi2DeSerializeFMUstate", FMI2_CAN_STATE);
     if (!serializedState || !FMUstate || size < SER_HEAD || memcmp(serializedState, SER_MAGIC, 8) != 0) {
         LOG_ERROR(c, "fmi2DeSerializeFMUstate: not a serialized state of this kind of FMU (%zu bytes)", size);
         return fmi2Error;
@@ -1156,7 +1093,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte 
             DECREF(st->py);
             st->py = r;
             st->time = time;
-            st->mode = (Mode)mode;
+            st->mode = (Fmi2Mode)mode;
             *FMUstate = st;
         }
     }
@@ -1169,19 +1106,9 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
                                   fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     (void)noSetFMUStatePriorToCurrentPoint;
-    CHECK(c, "fmi2DoStep", M(ST_STEP) | M(ST_STEP_FAILED));
+    CHECK(c, "fmi2DoStep", FMI2_MODE(ST_STEP) | FMI2_MODE(ST_STEP_FAILED));
     const double t = currentCommunicationPoint, h = communicationStepSize;
-    if (!(h > 0.0) || !isfinite(h)) {
-        LOG_ERROR(c, "fmi2DoStep at t = %.17g s: communicationStepSize = %g; it must be a positive number", t, h);
-        return fmi2Error;
-    }
-    const double scale = fabs(c->time) > h ? fabs(c->time) : h;
-    if (!(fabs(t - c->time) <= 1e-9 * scale)) {
-        LOG_ERROR(c, "fmi2DoStep: currentCommunicationPoint = %.17g s, but the FMU is at t = %.17g s (the end of its "
-                  "last step); steps must follow each other unless a state is restored with fmi2SetFMUstate", t,
-                  c->time);
-        return fmi2Error;
-    }
+    if (!fmi2_step_arguments_ok(&c->b, t, h)) return fmi2Error;
     fmi2Status s;
     GIL_ENTER;
     PyObject *args = py.PyTuple_New(2);
@@ -1196,95 +1123,14 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
         DECREF(r);
         drain_log(c);
         if (ok == 1) {
-            c->time = t + h;
-            c->mode = ST_STEP;
+            c->b.time = t + h;
+            c->b.mode = ST_STEP;
             s = fmi2OK;
         } else { /* the slave refused the step (and said why in its log) */
-            c->mode = ST_STEP_FAILED;
+            c->b.mode = ST_STEP_FAILED;
             s = fmi2Discard;
         }
     }
     GIL_LEAVE;
     return s;
-}
-
-FMI2_Export fmi2Status fmi2CancelStep(fmi2Component c_)
-{
-    CHECK(c, "fmi2CancelStep", 0u);
-    return fmi2Error;
-}
-
-FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Status *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    (void)value;
-    LOG_ERROR(c, "fmi2GetStatus(%d): not supported (doStep never returns fmi2Pending)", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Real *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    if (s == fmi2LastSuccessfulTime && value) { *value = c->time; return fmi2OK; }
-    LOG_ERROR(c, "fmi2GetRealStatus(%d): only fmi2LastSuccessfulTime is available", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Integer *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    (void)value;
-    LOG_ERROR(c, "fmi2GetIntegerStatus(%d): not supported", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c_, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    if (s == fmi2Terminated && value) { *value = fmi2False; return fmi2OK; } /* the slave never ends a run itself */
-    LOG_ERROR(c, "fmi2GetBooleanStatus(%d): only fmi2Terminated is available", (int)s);
-    return fmi2Discard;
-}
-
-FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c_, const fmi2StatusKind s, fmi2String *value)
-{
-    Instance *c = (Instance *)c_;
-    if (!c) return fmi2Error;
-    (void)value;
-    LOG_ERROR(c, "fmi2GetStringStatus(%d): not supported", (int)s);
-    return fmi2Discard;
-}
-
-/* ------------------------------------------------------------------ not supported */
-FMI2_Export fmi2Status fmi2GetDirectionalDerivative(fmi2Component c_, const fmi2ValueReference vUnknown_ref[],
-                                                    size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                                    size_t nKnown, const fmi2Real dvKnown[], fmi2Real dvUnknown[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    if (c) LOG_ERROR(c, "fmi2GetDirectionalDerivative: not supported (providesDirectionalDerivative is false)");
-    return fmi2Error;
-}
-
-FMI2_Export fmi2Status fmi2SetRealInputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
-                                                   const fmi2Integer order[], const fmi2Real value[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vr; (void)nvr; (void)order; (void)value;
-    if (c) LOG_ERROR(c, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs is false; the plant "
-                        "takes base.velocity ... base.snap as inputs instead)");
-    return fmi2Error;
-}
-
-FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr,
-                                                    const fmi2Integer order[], fmi2Real value[])
-{
-    Instance *c = (Instance *)c_;
-    (void)vr; (void)nvr; (void)order; (void)value;
-    if (c) LOG_ERROR(c, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder is 0)");
-    return fmi2Error;
 }
