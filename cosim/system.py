@@ -29,20 +29,20 @@ PACKAGE_NAME = "StewartIsolation.ssp"
 
 
 def pack_folder(folder: Path, out: Path, fmus: Dict[str, Path], ssd_name: Optional[str] = None) -> Path:
-    """Pack ``SystemStructure.ssd`` of ``folder`` (and the variant ``ssd_name``, if given), the
-    ``.ssv`` files and the FMUs their components name.
+    """Pack an SSD of ``folder`` as the package's ``SystemStructure.ssd``, the ``.ssv`` files
+    and the FMUs its components name.
 
-    ``fmus`` maps model identifiers (``StewartPlatform``) to built FMU files; a
-    component whose ``source`` is ``resources/<identifier>.fmu`` gets that file. Other
-    ``.ssd`` files of the folder (variants) are not packed, so every SSD in the
-    package finds its FMUs.
+    ``ssd_name`` picks a variant (``native.ssd``); default ``SystemStructure.ssd``. The
+    variant becomes the package's ``SystemStructure.ssd``, so that every tool that opens
+    the package (our master, its Dask workers, libcosim, ecos) runs that system. ``fmus``
+    maps model identifiers (``StewartPlatform``) to built FMU files; a component whose
+    ``source`` is ``resources/<identifier>.fmu`` gets that file.
     """
     folder = Path(folder)
     files = {p.relative_to(folder).as_posix(): p for p in folder.rglob("*") if p.suffix == ".ssv"}
-    components = []
-    for ssd in dict.fromkeys([DEFAULT_SSD, ssd_name or DEFAULT_SSD]):
-        files[ssd] = folder / ssd
-        components += read_ssd(folder / ssd).system.components
+    source = folder / (ssd_name or DEFAULT_SSD)
+    files[DEFAULT_SSD] = source
+    components = read_ssd(source).system.components
     for comp in components:
         member = comp.source
         if (folder / member).exists():
@@ -70,7 +70,9 @@ class RunnableSSP:
     path : pathlib.Path
         The ``.ssp`` archive or SSP folder to open.
     ssd_name : str or None
-        The SSD to read, when not ``SystemStructure.ssd`` (a variant ``.ssd`` was named).
+        The SSD to read when it is not ``SystemStructure.ssd``: a variant ``.ssd`` named in a
+        folder that holds all its FMUs, used as it is. (A variant that had to be packed is the
+        package's ``SystemStructure.ssd``, and this is ``None``.)
     packed_from : pathlib.Path or None
         The folder that was packed with built FMUs into :attr:`path`, if any.
     built : tuple of pathlib.Path
@@ -160,6 +162,6 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
     base = PACKAGE_NAME[:-4] if folder.resolve() == SSP_SOURCE.resolve() else folder.resolve().name
     variant = Path(ssd_name).stem if ssd_name and ssd_name != DEFAULT_SSD else ""
     name = f"{base}{'_' + variant if variant else ''}.ssp"
-    out = pack_folder(folder, build_dir / name, fmus, ssd_name)
-    return RunnableSSP(out, ssd_name if ssd_name != DEFAULT_SSD else None, folder,
+    out = pack_folder(folder, build_dir / name, fmus, ssd_name)  # the variant is the package's SystemStructure.ssd
+    return RunnableSSP(out, None, folder,
                        tuple(fmus[Path(m).stem] for m in sorted(set(missing))))
