@@ -6,6 +6,7 @@
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "fmi2_base.h"
@@ -51,17 +52,29 @@ int fmi2_allowed(Fmi2Base *b, const char *function, unsigned mask)
     return 0;
 }
 
+/* x in the fewest digits that read back as x (as Python's repr does), into buf */
+static const char *shortest(double x, char *buf, size_t n)
+{
+    for (int digits = 1; digits <= 17; digits++) {
+        snprintf(buf, n, "%.*g", digits, x);
+        if (strtod(buf, NULL) == x || x != x) break;
+    }
+    return buf;
+}
+
 int fmi2_step_arguments_ok(Fmi2Base *b, double t, double h)
 {
+    char tb[32], hb[32], fb[32];
     if (!(h > 0.0) || !isfinite(h)) {
-        FMI2_ERROR(b, "fmi2DoStep at t = %.17g s: communicationStepSize = %g; it must be a positive number", t, h);
+        FMI2_ERROR(b, "fmi2DoStep at t = %s s: communicationStepSize = %s; it must be a positive number",
+                   shortest(t, tb, sizeof tb), shortest(h, hb, sizeof hb));
         return 0;
     }
     const double scale = fabs(b->time) > h ? fabs(b->time) : h;
     if (!(fabs(t - b->time) <= 1e-9 * scale)) {
-        FMI2_ERROR(b, "fmi2DoStep: currentCommunicationPoint = %.17g s, but the FMU is at t = %.17g s (the end of its "
+        FMI2_ERROR(b, "fmi2DoStep: currentCommunicationPoint = %s s, but the FMU is at t = %s s (the end of its "
                       "last step); steps must follow each other unless a state is restored with fmi2SetFMUstate",
-                   t, b->time);
+                   shortest(t, tb, sizeof tb), shortest(b->time, fb, sizeof fb));
         return 0;
     }
     return 1;
