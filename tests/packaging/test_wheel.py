@@ -230,12 +230,18 @@ def test_version(sides):
 
 
 def test_build_writes_into_the_working_folder(sides):
+    """The Python FMUs with their compiled FMI layer, and the native FMUs (generated dynamics, C), are built
+    from what the package installed, into ./build."""
     out, _, _ = sides
     for side in out.values():
         _ok(side, "build")
         assert sorted(p.name for p in (side.cwd / "build" / "fmus").glob("*.fmu")) == \
-            ["BaseExcitation.fmu", "LADRC.fmu", "StewartPlatform.fmu"]
+            ["BaseExcitation.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCVendor.fmu", "StewartPlatform.fmu",
+             "StewartPlatformNative.fmu"]
         assert (side.cwd / "build" / "StewartIsolation.ssp").is_file()
+        with zipfile.ZipFile(side.cwd / "build" / "fmus" / "StewartPlatform.fmu") as z:
+            names = z.namelist()
+        assert "binaries/linux64/StewartPlatform.so" in names and "resources/stewart_plant_core.so" in names
 
 
 def test_run_csvs_are_identical(sides):
