@@ -29,9 +29,13 @@ def _cluster(args):
 
 
 def _system(args):
+    """The system to run, read once here: a broken package is reported now, as one message, before
+    any Dask worker opens it (and logs the failure of every point with a traceback)."""
     from ..cli import open_system
+    from ..ssp import read_ssd
 
     runnable, start_values = open_system(args)
+    read_ssd(runnable.path, runnable.ssd_name)
     return runnable, start_values
 
 

@@ -460,3 +460,33 @@ def test_a_dask_run_keeps_the_console_to_our_output(default_system, tmp_path):
     assert "|H| [dB]" in done.stdout
     info = [line for line in done.stderr.splitlines() if "INFO" in line]  # (a Dask WARNING may still show)
     assert not info, done.stderr
+
+
+BROKEN = {
+    "missing-file": lambda d: d / "nowhere.ssp",
+    "not-a-zip": lambda d: (d / "notzip.ssp").write_bytes(b"not a zip") and d / "notzip.ssp",
+    "bad-xml": lambda d: ((d / "badxml").mkdir(), (d / "badxml" / "SystemStructure.ssd").write_text(
+        "<ssd:SystemStructureDescription"))[0] or d / "badxml",
+}
+SUBCOMMANDS = {
+    "run": ["run", "{ssp}", "--stop-time", "0.01"],
+    "validate": ["validate", "{ssp}"],
+    "params": ["params", "--ssp", "{ssp}"],
+    "frf": ["frf", "{ssp}", "--in", "excitation.base.pose[1]", "--out", "plant.payload.pose[1]", "--points", "2"],
+    "regress": ["regress", "{ssp}"],
+    "reproduce": ["reproduce", "{ssp}", "--points", "2", "--out", "{out}"],
+}
+
+
+@pytest.mark.parametrize("broken", list(BROKEN))
+@pytest.mark.parametrize("command", list(SUBCOMMANDS))
+def test_every_subcommand_reports_a_broken_system_in_a_short_message(cli, tmp_path, command, broken):
+    """No traceback, an exit code that says what failed, and a message of a few lines naming the file."""
+    ssp = BROKEN[broken](tmp_path)
+    argv = [a.format(ssp=ssp, out=tmp_path / "out") for a in SUBCOMMANDS[command]]
+    code, out, err = cli(*argv)
+    text = out + err
+    assert code != 0, text
+    assert "Traceback" not in text
+    assert ssp.name in text, text
+    assert len(err.strip().splitlines()) <= 6, err
