@@ -30,13 +30,17 @@ const char *plant_core_param_names(void) { return STEWART_GEN_PARAM_NAMES; }
 /* CasADi's calling convention: argument and result pointer arrays plus integer and
  * real work arrays, sized by the generated header's *_SZ_* macros (+1: never empty). */
 
-int plant_core_derivative(const double X[12], const double base_pose[6], const double base_vel[6],
-                          const double base_acc[6], const double Fa[6], const double wrench[6],
-                          const double params[81], double Xdot[12]) {
-    const double *arg[stewart_derivative_SZ_ARG + 1];
-    double *res[stewart_derivative_SZ_RES + 1];
-    casadi_int iw[stewart_derivative_SZ_IW + 1];
-    double w[stewart_derivative_SZ_W + 1];
+/* The state functions (derivative, outputs) take the same seven inputs and give one result. */
+#define MAX_(a, b) ((a) > (b) ? (a) : (b))
+typedef int (*state_function)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
+
+static int call_state_function(state_function f, const double X[12], const double base_pose[6],
+                               const double base_vel[6], const double base_acc[6], const double Fa[6],
+                               const double wrench[6], const double params[81], double *out) {
+    const double *arg[MAX_(stewart_derivative_SZ_ARG, stewart_outputs_SZ_ARG) + 1];
+    double *res[MAX_(stewart_derivative_SZ_RES, stewart_outputs_SZ_RES) + 1];
+    casadi_int iw[MAX_(stewart_derivative_SZ_IW, stewart_outputs_SZ_IW) + 1];
+    double w[MAX_(stewart_derivative_SZ_W, stewart_outputs_SZ_W) + 1];
     arg[0] = X;
     arg[1] = base_pose;
     arg[2] = base_vel;
@@ -44,26 +48,20 @@ int plant_core_derivative(const double X[12], const double base_pose[6], const d
     arg[4] = Fa;
     arg[5] = wrench;
     arg[6] = params;
-    res[0] = Xdot;
-    return stewart_derivative(arg, res, iw, w, 0) ? PLANT_CORE_EVAL_FAILED : PLANT_CORE_OK;
+    res[0] = out;
+    return f(arg, res, iw, w, 0) ? PLANT_CORE_EVAL_FAILED : PLANT_CORE_OK;
+}
+
+int plant_core_derivative(const double X[12], const double base_pose[6], const double base_vel[6],
+                          const double base_acc[6], const double Fa[6], const double wrench[6],
+                          const double params[81], double Xdot[12]) {
+    return call_state_function(stewart_derivative, X, base_pose, base_vel, base_acc, Fa, wrench, params, Xdot);
 }
 
 int plant_core_outputs(const double X[12], const double base_pose[6], const double base_vel[6],
                        const double base_acc[6], const double Fa[6], const double wrench[6],
                        const double params[81], double y[30]) {
-    const double *arg[stewart_outputs_SZ_ARG + 1];
-    double *res[stewart_outputs_SZ_RES + 1];
-    casadi_int iw[stewart_outputs_SZ_IW + 1];
-    double w[stewart_outputs_SZ_W + 1];
-    arg[0] = X;
-    arg[1] = base_pose;
-    arg[2] = base_vel;
-    arg[3] = base_acc;
-    arg[4] = Fa;
-    arg[5] = wrench;
-    arg[6] = params;
-    res[0] = y;
-    return stewart_outputs(arg, res, iw, w, 0) ? PLANT_CORE_EVAL_FAILED : PLANT_CORE_OK;
+    return call_state_function(stewart_outputs, X, base_pose, base_vel, base_acc, Fa, wrench, params, y);
 }
 
 int plant_core_home_mass_hp(const double params[81], double M[36], double Hp[36]) {
