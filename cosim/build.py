@@ -54,7 +54,7 @@ PYFMU_PROBE = SOURCE_ROOT / "fmus" / "pyfmu" / "probe.py"
 #: units a native FMU may use beyond the slaves' (stewart_slavekit.UNIT_DEFINITIONS): base-unit exponents, factor
 UNIT_EXPONENTS = {"mN": ({"kg": 1, "m": 1, "s": -2}, 1e-3)}
 #: what the FMUs' Python needs on a target machine (the slaves import numpy and scipy)
-RUNTIME_REQUIREMENTS = ("numpy>=1.24", "scipy>=1.10")
+RUNTIME_REQUIREMENTS = ("numpy>=1.24", "scipy>=1.10", "threadpoolctl>=3.1")
 
 
 class BuildError(RuntimeError):

@@ -13,6 +13,7 @@ for the whole process, so shared module names must hold identical files).
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 from typing import Dict, List, Optional, Sequence
 
@@ -22,8 +23,8 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Boolean, Integer, Real, String
 from xml.etree.ElementTree import Element, SubElement
 
-__all__ = ["ArraySlave", "UNIT_DEFINITIONS", "POSE_UNITS", "VEL_UNITS", "ACC_UNITS", "JERK_UNITS", "SNAP_UNITS",
-           "WRENCH_UNITS"]
+__all__ = ["ArraySlave", "one_blas_thread", "UNIT_DEFINITIONS", "POSE_UNITS", "VEL_UNITS", "ACC_UNITS",
+           "JERK_UNITS", "SNAP_UNITS", "WRENCH_UNITS"]
 
 # units of the six components of a pose vector and of its derivatives (fmus/INTERFACE.md)
 POSE_UNITS = ["m", "m", "m", "rad", "rad", "rad"]
@@ -58,6 +59,26 @@ UNIT_DEFINITIONS: Dict[str, Dict[str, int]] = {
     "1/(kg.m2)": {"kg": -1, "m": -2},
     "Hz": {"s": -1},
 }
+
+def one_blas_thread():
+    """A context in which the process's BLAS libraries use one thread (restored on exit).
+
+    The set-up of a slave (the plant's linearization, its equilibrium solve, and the
+    matrix exponential on the first step of each step size) is the only place where
+    the slaves' numpy and scipy calls are large enough for OpenBLAS to hand work to its
+    thread pool, and after such a call
+    OpenBLAS's worker threads spin for about 0.1 s waiting for more: they burn a second
+    CPU well into the stepping that follows (measured: CPU time 1.26x wall time over
+    20000 steps of the default system). The step functions' own calls are too small to
+    be threaded. The limit is scoped to the set-up, so nothing else of the host process
+    (an importer's own numpy) changes. Without ``threadpoolctl`` this does nothing.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - threadpoolctl is a runtime requirement
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=1, user_api="blas")
+
 
 _CAUSALITY = {
     "parameter": Fmi2Causality.parameter,
@@ -313,7 +334,8 @@ class ArraySlave(Fmi2Slave):
 
     def exit_initialization_mode(self):
         self.in_initialization = False
-        self.initialize()
+        with one_blas_thread():
+            self.initialize()
         self.initialized = True
 
     def do_step(self, current_time: float, step_size: float) -> bool:

@@ -23,7 +23,8 @@ import os
 
 import numpy as np
 
-from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS, JERK_UNITS, SNAP_UNITS, WRENCH_UNITS
+from stewart_slavekit import (ArraySlave, one_blas_thread, POSE_UNITS, VEL_UNITS, ACC_UNITS, JERK_UNITS, SNAP_UNITS,
+                              WRENCH_UNITS)
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
 from stewart_model.calibrated import load_calibrated
 from stewart_model.codegen import LIBRARY_STEM, N_PARAMS, STATUS as CORE_STATUS, PlantCore, PlantCoreError
@@ -161,9 +162,10 @@ class StewartPlatform(ArraySlave):
             raise ParameterError("solver.substeps", substeps, "must be an integer >= 1")
         key = (self.values[self.p_slice].tobytes(), mode)
         if key != self._cache_key:
-            dyn = Dynamics(self._platform())
-            xeq = equilibrium(dyn)
-            lin = linearize(dyn, xeq) if mode == "linear" else None
+            with one_blas_thread():  # matrices large enough for OpenBLAS's pool (see stewart_slavekit)
+                dyn = Dynamics(self._platform())
+                xeq = equilibrium(dyn)
+                lin = linearize(dyn, xeq) if mode == "linear" else None
             self._model_value = (mode, dyn, xeq, lin)
             self._discrete = {}
             self._cache_key = key
@@ -268,7 +270,8 @@ class StewartPlatform(ArraySlave):
     def _set_step(self, h):
         W = self._discrete.get(h)
         if W is None:
-            W = self._discrete[h] = DiscreteLinearPlant(self._model()[3], h).W
+            with one_blas_thread():  # the matrix exponential, on the first step of each step size
+                W = self._discrete[h] = DiscreteLinearPlant(self._model()[3], h).W
         self._W, self._h = W, h
 
     def _core_failure(self, status, t, h):

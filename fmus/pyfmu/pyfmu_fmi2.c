@@ -116,6 +116,7 @@ typedef int PyGILState_STATE_;
     X(char *, PyBytes_AsString, (PyObject *))                                            \
     X(Py_ssize_t_, PyBytes_Size, (PyObject *))                                           \
     X(int, PySys_SetObject, (const char *, PyObject *))                                  \
+    X(int, PyRun_SimpleString, (const char *))                                           \
     X(PyObject *, PySys_GetObject, (const char *))                                       \
     X(PyObject *, PyErr_Occurred, (void))                                                \
     X(void, PyErr_Fetch, (PyObject **, PyObject **, PyObject **))                        \
@@ -357,6 +358,25 @@ static int ensure_python(const char *cfg, const char *resources, char *err, size
         py.PyList_SetItem(argv, 0, py.PyUnicode_FromString(""));
         py.PySys_SetObject("argv", argv);
         py.Py_DecRef(argv);
+        /* This interpreter serves the FMUs alone, so its BLAS libraries get one thread each:
+           OpenBLAS sizes its pool when the library loads (numpy's and scipy's, one each), and
+           a pool's threads spin on a second CPU after each threaded call. The variables are
+           set only while numpy and scipy load and are then restored, so the host's
+           environment (and what it starts) stays as it was. */
+        py.PyRun_SimpleString(
+            "def _load_blas_with_one_thread():\n"
+            "    import os\n"
+            "    unset = [k for k in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS') if k not in os.environ]\n"
+            "    os.environ.update({k: '1' for k in unset})\n"
+            "    try:\n"
+            "        import numpy, scipy.linalg\n"
+            "    except ImportError:\n"
+            "        pass\n"
+            "    finally:\n"
+            "        for k in unset:\n"
+            "            os.environ.pop(k, None)\n"
+            "_load_blas_with_one_thread()\n"
+            "del _load_blas_with_one_thread\n");
         py.PyEval_SaveThread(); /* release the GIL; every call takes it with PyGILState_Ensure */
     }
     py.ready = ok = 1;
