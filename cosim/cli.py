@@ -308,6 +308,7 @@ def _cmd_build(args) -> int:
     _say(f"packed      {_rel(ssp)}  (from {_rel(SSP_SOURCE)})")
     if not args.no_native:
         _build_native(fmu_dir, args.force)
+    _build_kernel()
     if args.no_validate:
         return EXIT_OK
     report = check_system(ssp, out)
@@ -326,6 +327,19 @@ def _build_native(fmu_dir: Path, force: bool) -> None:
             _say(f"skipped     the native FMUs ({', '.join(NATIVE_SOURCES)}): {e}")
             return
         _say(f"native      {_rel(fmu)}  ({time.perf_counter() - t0:.1f} s)")
+
+
+def _build_kernel() -> None:
+    from .kernel import build_kernel
+    from .native import CompileError, CompilerNotFound
+
+    t0 = time.perf_counter()
+    try:
+        lib = build_kernel()
+    except (CompilerNotFound, CompileError) as e:
+        _say(f"skipped     the compiled stepping kernel: {e}\n            the master steps in Python (same results)")
+        return
+    _say(f"kernel      {lib}  ({time.perf_counter() - t0:.1f} s)")
 
 
 # --------------------------------------------------------------------------- run

@@ -48,9 +48,25 @@ common case, the pointer goes straight into the bus and nothing is copied), one
 the bus; the raw ctypes functions are called and their status checked in place. Integer and Boolean
 connections go through a slower path with their own buffers. Observers
 (:mod:`cosim.recording`) see the bus after each step.
+
+The compiled kernel
+-------------------
+When every FMU's library exports its functions natively (every FMI 2.0 co-simulation
+FMU that fmpy loads does), the same loop runs in C (:mod:`cosim.kernel`): the master
+hands it the bus, the ports above (function pointers, instances, value references, the
+connection map with its linear transformations, the stepping order) and calls it for
+runs of up to 4096 steps; it returns early when a call fails (the error path is the
+Python loop's: same component, function, status, step) and after every block of bus
+rows the observers asked for (rows at the steps that are multiples of their
+:attr:`~cosim.recording.Observer.step_stride`, handed over by
+:meth:`~cosim.recording.Observer.steps_complete`). The arithmetic is the Python loop's,
+so the results are the same bits; ``Simulation(kernel=False)`` or
+``STEWART_COSIM_KERNEL=0`` keep the Python loop, which also runs when no C compiler is
+found (:attr:`Simulation.kernel_refusal` says why).
 """
 from __future__ import annotations
 
+import ctypes
 import logging
 import math
 import os
@@ -81,6 +97,8 @@ _log = logging.getLogger("cosim.master")
 #: default communication step [s] (2 kHz)
 DEFAULT_STEP_SIZE = 5e-4
 SCHEMES = ("gauss-seidel", "jacobi")
+#: steps per call of the compiled kernel at most (a KeyboardInterrupt waits for the call to end)
+_KERNEL_CHUNK = 4096
 _SCHEME_ALIASES = {"gauss-seidel": "gauss-seidel", "gauss_seidel": "gauss-seidel", "gaussseidel": "gauss-seidel",
                    "gs": "gauss-seidel", "sequential": "gauss-seidel", "jacobi": "jacobi", "parallel": "jacobi"}
 
@@ -170,6 +188,11 @@ class Simulation:
         Show a tqdm progress bar on long runs.
     log_capacity : int, optional
         Log lines kept per FMU for error messages.
+    kernel : bool, optional
+        Step with the compiled kernel (:mod:`cosim.kernel`). Default (None): when it can
+        be compiled or is compiled already, unless ``STEWART_COSIM_KERNEL=0``; False: the
+        Python loop; True: the kernel or a :class:`~cosim.errors.CosimError` saying why
+        not. The results are the same bits either way.
 
     Attributes
     ----------
@@ -202,7 +225,8 @@ class Simulation:
                  parameter_set=None, start_values: Optional[Mapping[str, Any]] = None,
                  output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
                  record: bool = True, decimation: int = 1, strict: bool = False,
-                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500):
+                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
+                 kernel: Optional[bool] = None):
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
@@ -221,6 +245,10 @@ class Simulation:
         self.strict = strict
         self.progress = progress
         self._log_capacity = log_capacity
+        self._kernel_option = kernel
+        self._plan = None
+        #: why the stepping loop is the Python one (None while the compiled kernel is used or not yet decided)
+        self.kernel_refusal: Optional[str] = None
         t0, h = _decimal_fraction(self.start_time), _decimal_fraction(self.step_size)
         self._den = math.lcm(t0.denominator, h.denominator)
         self._a = t0.numerator * (self._den // t0.denominator)
@@ -589,6 +617,7 @@ class Simulation:
                 for inst in self._instances:
                     inst.instantiate()
                 self._build_ports()
+                self._plan = None
                 for o in self._observers:
                     o.attach(self._layout)
             else:
@@ -617,6 +646,7 @@ class Simulation:
             o.simulation_initialized(0, self.time_of(0), self._bus)
         self._step_hooks = [o.step_complete for o in self._observers
                             if type(o).step_complete is not Observer.step_complete]
+        self._hook_observers = [o for o in self._observers if type(o).step_complete is not Observer.step_complete]
 
     def _apply_values(self) -> None:
         per_comp: Dict[str, List[Tuple[Any, Any]]] = {c: [] for c in self.component_names}
@@ -729,6 +759,138 @@ class Simulation:
             for hook in hooks:
                 hook(k1_, t1, bus)
 
+    # ------------------------------------------------------------------ the compiled kernel
+    def _kernel_plan(self):
+        """The compiled kernel's plan, built on first use, or None: the Python loop steps."""
+        if self._plan is not None:
+            return self._plan
+        from . import kernel as sk
+
+        reason = None
+        if self._kernel_option is False:
+            reason = "Simulation(kernel=False)"
+        elif self._kernel_option is None and not sk.kernel_enabled():
+            reason = "STEWART_COSIM_KERNEL=0 in the environment"
+        else:
+            for p in self._ports.values():
+                fns = [p.instance.functions.get(f) for f in ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal")]
+                if getattr(p.instance, "native_pointers", True) is False or \
+                        not all(isinstance(f, ctypes._CFuncPtr) for f in fns):
+                    reason = f"component {p.instance.name!r} has no native FMI functions to call"
+                    break
+        if reason is None:
+            try:
+                lib = sk.load_kernel()
+            except sk.KernelUnavailable as e:
+                reason = str(e)
+        if reason is not None:
+            if self._kernel_option is True:
+                raise CosimError(f"Simulation(kernel=True), but the compiled stepping kernel cannot be used: {reason}")
+            if reason != self.kernel_refusal:
+                _log.info("stepping in Python: %s", reason)
+            self.kernel_refusal = reason
+            return None
+        self.kernel_refusal = None
+        self._plan = self._build_plan(sk)
+        self._sk_run = lib.sk_run
+        return self._plan
+
+    def _build_plan(self, sk):
+        """Translate the ports (:meth:`_build_ports`) into the kernel's C structures."""
+        bus = self._bus
+        base = bus.ctypes.data
+        keep: List[Any] = []  # every buffer the plan points into, alive as long as the plan
+
+        def addr(obj) -> Optional[int]:
+            if obj is None:
+                return None
+            keep.append(obj)
+            if isinstance(obj, np.ndarray):
+                return obj.ctypes.data
+            return ctypes.cast(obj, ctypes.c_void_p).value
+
+        def fn(f) -> int:
+            return ctypes.cast(f, ctypes.c_void_p).value
+
+        def slot(pointer) -> int:
+            return (ctypes.cast(pointer, ctypes.c_void_p).value - base) // 8
+
+        ports = (sk.SkPort * len(self._step_ports))()
+        for q, p in zip(ports, self._step_ports):
+            f = p.instance.functions
+            q.index, q.component = p.index, p.comp.value
+            q.set_real, q.get_real, q.do_step = fn(f["fmi2SetReal"]), fn(f["fmi2GetReal"]), fn(f["fmi2DoStep"])
+            if p.set_args is not None:
+                q.n_in, q.in_vr = p.real_in_n, addr(p.real_in_vr)
+                if p.real_in_src is None:
+                    q.in_offset = slot(p.real_in_ptr)
+                else:
+                    src = np.ascontiguousarray(p.real_in_src, dtype=np.intp)
+                    q.in_src, q.in_buf = addr(src), addr(p.real_in_buf)
+                    if p.transform is not None:
+                        q.factor = addr(np.ascontiguousarray(p.transform[0], dtype=np.float64))
+                        q.offset = addr(np.ascontiguousarray(p.transform[1], dtype=np.float64))
+            if p.get_args is not None:
+                q.n_out, q.out_vr, q.out_offset = p.real_out_n, addr(p.real_out_vr), slot(p.real_out_ptr)
+            if p.disc_in is not None:
+                d = (sk.SkDiscrete * len(p.disc_in))()
+                for e, (t, src, _fbuf, ibuf, args) in zip(d, p.disc_in):
+                    src = np.ascontiguousarray(src, dtype=np.intp)
+                    e.set, e.boolean, e.n = fn(f[f"fmi2Set{t}"]), int(t == "Boolean"), args[2]
+                    e.vr, e.src, e.buf = addr(args[1]), addr(src), addr(ibuf)
+                keep.append(d)
+                q.n_disc_in, q.disc_in = len(p.disc_in), d
+            if p.disc_out is not None:
+                d = (sk.SkDiscrete * len(p.disc_out))()
+                for e, (t, ibuf, view, args) in zip(d, p.disc_out):
+                    e.get, e.boolean, e.n = fn(f[f"fmi2Get{t}"]), int(t == "Boolean"), args[2]
+                    e.vr, e.buf, e.offset = addr(args[1]), addr(ibuf), (view.ctypes.data - base) // 8
+                keep.append(d)
+                q.n_disc_out, q.disc_out = len(p.disc_out), d
+        plan = sk.SkPlan()
+        plan.version, plan.jacobi = sk.VERSION, int(self.scheme == "jacobi")
+        plan.n_ports, plan.ports, plan.bus, plan.n_bus = len(ports), ports, base, len(bus)
+        plan.h, plan.a, plan.b, plan.den = self.step_size, 0, 0, 1
+        keep.append(ports)
+        self._plan_keep = keep
+        # observers see the bus after their steps: rows of it, handed over in blocks
+        rows = max(16, min(4096, (1 << 19) // max(len(bus), 1)))
+        self._record = np.zeros((rows, len(bus)))
+        self._record_k = np.zeros(rows, dtype=np.int64)
+        self._record_t = np.zeros(rows)
+        plan.record, plan.record_k, plan.record_t = (self._record.ctypes.data, self._record_k.ctypes.data,
+                                                     self._record_t.ctypes.data)
+        return plan
+
+    def _loop_kernel(self, k0: int, k1: int) -> None:
+        from .kernel import FUNCTIONS, exact_time_grid, stride_of
+
+        plan, run, observers = self._plan, self._sk_run, self._hook_observers
+        plan.stride = stride_of(observers)
+        plan.record_rows = len(self._record) if observers else 0
+        ref = ctypes.byref(plan)
+        a, b, den = self._a, self._b, self._den
+        exact = exact_time_grid(a, b, den, k1)
+        if exact:
+            plan.a, plan.b, plan.den, plan.times = a, b, den, None
+        k = k0
+        while k < k1:
+            k_end = min(k1, k + _KERNEL_CHUNK)  # back in Python at least this often (KeyboardInterrupt)
+            if not exact:
+                times = np.array([(a + j * b) / den for j in range(k, k_end + 1)])
+                plan.times = times.ctypes.data
+            reached = run(ref, k, k_end)
+            self._k = reached
+            n = plan.rows
+            if n:
+                ks, ts, rows = self._record_k[:n], self._record_t[:n], self._record[:n]
+                for o in observers:
+                    o.steps_complete(ks, ts, rows)
+            if plan.fail_port >= 0:
+                raise _Failed(plan.fail_port, FUNCTIONS.get(plan.fail_function, "fmi2?"), plan.fail_status,
+                              plan.fail_k)
+            k = reached
+
     def advance(self, n_steps: int, progress: Optional[bool] = None) -> float:
         """Take ``n_steps`` communication steps; returns the new time t_k [s].
 
@@ -753,7 +915,8 @@ class Simulation:
         install_log_dispatcher()
         for o in self._observers:
             o.reserve(n_steps)
-        loop = self._loop_gauss_seidel if self.scheme == "gauss-seidel" else self._loop_jacobi
+        loop = self._loop_kernel if self._kernel_plan() is not None else \
+            self._loop_gauss_seidel if self.scheme == "gauss-seidel" else self._loop_jacobi
         k0, k1 = self._k, self._k + n_steps
         show = self.progress if progress is None else progress
         try:

@@ -134,8 +134,26 @@ class Observer:
     def reserve(self, n_steps: int) -> None:
         """Hint: ``n_steps`` more steps are about to be taken."""
 
+    #: :meth:`step_complete` is needed only at steps whose index is a multiple of this
+    #: (the recorders' decimation); the compiled kernel then copies out only those
+    step_stride: int = 1
+
     def step_complete(self, step_index: int, time: float, bus: np.ndarray) -> None:
-        """Values at communication point ``step_index`` (time ``time``)."""
+        """Values at communication point ``step_index`` (time ``time``).
+
+        ``bus`` is valid during the call only: keep a copy of what is needed later.
+        """
+
+    def steps_complete(self, step_indices: np.ndarray, times: np.ndarray, rows: np.ndarray) -> None:
+        """A block of communication points at once: ``rows[i]`` is the bus at ``step_indices[i]``.
+
+        The compiled stepping kernel hands the bus over in blocks (only at steps that
+        are multiples of the observers' :attr:`step_stride`); the default calls
+        :meth:`step_complete` for each row, in order. Override it to take a block in
+        one go.
+        """
+        for k, t, row in zip(step_indices.tolist(), times.tolist(), rows):
+            self.step_complete(k, t, row)
 
     def flush(self) -> None:
         """Write out buffered data."""
@@ -154,7 +172,7 @@ class _TableObserver(Observer):
         if int(decimation) < 1:
             raise ValueError(f"decimation must be a positive integer, not {decimation!r}")
         self.variables = list(variables) if variables is not None else None
-        self.decimation = int(decimation)
+        self.decimation = self.step_stride = int(decimation)
         self.layout: Optional[BusLayout] = None
         self.names: List[str] = []
         self._idx = np.zeros(0, dtype=np.intp)
@@ -226,6 +244,22 @@ class MemoryRecorder(_TableObserver):
             self._time[r] = time
             bus.take(self._idx, out=self._data[r], mode="clip")
             self._rows = r + 1
+
+    def steps_complete(self, step_indices, times, rows) -> None:
+        if self.decimation == 1:
+            pick = slice(None)
+        else:
+            pick = np.flatnonzero(step_indices % self.decimation == 0)
+        t = times[pick]
+        m = len(t)
+        if not m:
+            return
+        r = self._rows
+        if r + m > self._time.shape[0]:
+            self._grow(r + m)
+        self._time[r:r + m] = t
+        np.take(rows[pick], self._idx, axis=1, out=self._data[r:r + m], mode="clip")
+        self._rows = r + m
 
     def simulation_reset(self) -> None:
         self._rows = 0

@@ -195,7 +195,8 @@ def test_wheel_is_pure_python_and_carries_the_tree(dists):
     names = set(zipfile.ZipFile(dists.wheel).namelist())
     for required in ("cosim/tree.py", "cosim/_tree/fmus/plant/StewartPlatform.py", "cosim/_tree/fmus/INTERFACE.md",
                      "cosim/_tree/ssp/SystemStructure.ssd", "cosim/_tree/tests/data/reference/sine.csv",
-                     "stewart_model/data/calibrated.json"):
+                     "stewart_model/data/calibrated.json", "cosim/kernel/__init__.py",
+                     "cosim/kernel/stepping_kernel.c"):
         assert required in names
     tree = sorted(n[len("cosim/_tree/"):] for n in names if n.startswith("cosim/_tree/"))
     assert tree == _tree_files(dists.source)  # all of fmus/ (C sources too), ssp/, tests/data/reference/
@@ -207,7 +208,8 @@ def test_sdist_carries_the_tree_and_no_other_tests(dists):
     top = f"stewart_cosim-{cosim.__version__}/"
     with tarfile.open(dists.sdist) as tar:
         names = {m.name[len(top):] for m in tar.getmembers() if m.isfile() and m.name.startswith(top)}
-    assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "cosim/tree.py"} <= names
+    assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "cosim/tree.py",
+            "cosim/kernel/stepping_kernel.c"} <= names
     assert set(_tree_files(dists.source)) <= names
     assert not [n for n in names if n.startswith("tests/") and not n.startswith("tests/data/reference")]
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
@@ -242,6 +244,7 @@ def test_build_writes_into_the_working_folder(sides):
         with zipfile.ZipFile(side.cwd / "build" / "fmus" / "StewartPlatform.fmu") as z:
             names = z.namelist()
         assert "binaries/linux64/StewartPlatform.so" in names and "resources/stewart_plant_core.so" in names
+        assert "kernel      " in _ok(side, "build").stdout  # the stepping kernel, compiled from the installed source
 
 
 def test_run_csvs_are_identical(sides):
