@@ -72,6 +72,11 @@ NATIVE_SOURCES: Dict[str, NativeSource] = {
         "LADRC as a vendor might export it: measurement y[1..6], leg forces u[1..6] and u_cmd[1..6] in mN "
         "(u_max stays in N); otherwise LADRCNative", defines={"LADRC_FORCE_SCALE": "1000.0"},
         renames=_vendor_renames()),
+    "BaseExcitationNative": NativeSource(
+        "BaseExcitationNative", "BaseExcitation", ("fmi2_native.c", "excitation_model.c"),
+        "Base-motion source for the Stewart platform, native C: sine, pulse or sweep on one axis of the base pose, "
+        "with its exact first four time derivatives (the random multisine is in the Python BaseExcitation only)",
+        generated=False),
 }
 
 _TYPES = {"Real": "T_REAL", "Integer": "T_INTEGER", "Boolean": "T_BOOLEAN", "String": "T_STRING"}
@@ -173,6 +178,11 @@ def _native_md(twin_fmu: Path, src: NativeSource, sources_hash: str):
     cs.set("canSerializeFMUstate", "true")
     if src.renames:
         _rename(root, src.renames)
+    if src.twin == "BaseExcitation":  # the seeded multisine needs numpy's random generator
+        for sv in root.find("ModelVariables"):
+            if sv.get("name") == "signal":
+                sv.set("description", "Signal kind: none, sine, pulse or sweep ('random', the seeded multisine, is "
+                                      "refused: use the Python BaseExcitation for it)")
     if src.twin == "StewartPlatform":  # the native plant integrates the nonlinear dynamics only
         for sv in root.find("ModelVariables"):
             if sv.get("name") == "solver.mode":

@@ -74,8 +74,10 @@ VARIANTS = {
                               "stewart-cosim default system with the native (C) controller LADRCNative"),
     "native_plant.ssd": ({"plant": "StewartPlatformNative"},
                          "stewart-cosim default system with the native (C) nonlinear plant StewartPlatformNative"),
-    "native.ssd": ({"plant": "StewartPlatformNative", "controller": "LADRCNative"},
-                   "stewart-cosim default system with the native (C) plant and controller: no Python in the loop"),
+    "native.ssd": ({"plant": "StewartPlatformNative", "controller": "LADRCNative",
+                    "excitation": "BaseExcitationNative"},
+                   "stewart-cosim default system with the native (C) plant, controller and excitation: no Python "
+                   "in the loop"),
 }
 
 

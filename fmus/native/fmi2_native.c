@@ -39,7 +39,7 @@
 
 /* the model (native_model.h); Values is defined by native_vars.h */
 size_t model_size(void);
-ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n);
+ModelStatus model_initial_outputs(Values *v, void *model, double start_time, char *msg, size_t n);
 ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
 ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
 
@@ -248,7 +248,7 @@ static fmi2Status prepare_get(Instance *c)
 {
     if (c->b.mode != ST_INIT) return fmi2OK;
     c->msg[0] = 0;
-    return report(c, "fmi2GetReal", model_initial_outputs(&c->v, c->model, c->msg, sizeof c->msg));
+    return report(c, "fmi2GetReal", model_initial_outputs(&c->v, c->model, c->b.time, c->msg, sizeof c->msg));
 }
 
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c_, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[])

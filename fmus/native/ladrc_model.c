@@ -139,10 +139,10 @@ static ModelStatus build(Values *v, Model *m, char *msg, size_t n)
     return MODEL_OK;
 }
 
-ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n)
+ModelStatus model_initial_outputs(Values *v, void *model, double start_time, char *msg, size_t n)
 {
     Model scratch; /* the initial outputs only: the state is set up on leaving initialization mode */
-    (void)model;
+    (void)model, (void)start_time;
     memset(&scratch, 0, sizeof scratch);
     return build(v, &scratch, msg, n);
 }

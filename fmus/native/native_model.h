@@ -36,9 +36,9 @@ typedef struct {
  * for the message of a refusal):
  *
  *   size_t model_size(void);
- *   ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n);
+ *   ModelStatus model_initial_outputs(Values *v, void *model, double start_time, char *msg, size_t n);
  *       in initialization mode, before an output is read: the outputs from the
- *       parameters and inputs as they are now
+ *       parameters and inputs as they are now, at the start time (fmi2SetupExperiment)
  *   ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
  *       fmi2ExitInitializationMode: check the parameters (the layer has checked that
  *       every Real parameter is finite, and checks their min/max afterwards), set up

@@ -82,10 +82,10 @@ static ModelStatus outputs(Values *v, const double X[12], char *msg, size_t n)
     return MODEL_OK;
 }
 
-ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n)
+ModelStatus model_initial_outputs(Values *v, void *model, double start_time, char *msg, size_t n)
 {
     double X[12], limit2;
-    (void)model;
+    (void)model, (void)start_time;
     ModelStatus s = check(v, X, &limit2, msg, n);
     return s == MODEL_OK ? outputs(v, X, msg, n) : s;
 }

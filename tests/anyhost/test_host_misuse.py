@@ -19,7 +19,7 @@ pytestmark = pytest.mark.fmu
 OK, DISCARD, ERROR = 0, 2, 3
 H = 5e-4
 PYTHON = ("StewartPlatform", "LADRC", "BaseExcitation")
-NATIVE = ("StewartPlatformNative", "LADRCNative")
+NATIVE = ("StewartPlatformNative", "LADRCNative", "BaseExcitationNative")
 ALL = PYTHON + NATIVE
 #: an input that takes a NaN, per FMU (the excitation has none)
 NAN_INPUT = {"StewartPlatform": "base.acceleration[2]", "LADRC": "reference[3]",
@@ -28,7 +28,7 @@ NAN_INPUT = {"StewartPlatform": "base.acceleration[2]", "LADRC": "reference[3]",
 
 @pytest.fixture(scope="module")
 def folders(tmp_path_factory):
-    """``{model identifier: (extracted folder, model description)}`` for the five FMUs."""
+    """``{model identifier: (extracted folder, model description)}`` for the six FMUs."""
     from fmpy import read_model_description
 
     from cosim.build import build_fmu

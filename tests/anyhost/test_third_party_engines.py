@@ -424,10 +424,9 @@ def test_libcosimc_at_an_exact_step_matches_our_master(libcosimc_run, exact_step
 # --------------------------------------------------------------------------- the native system
 @pytest.fixture(scope="module")
 def native_exact_system(host_dir) -> Path:
-    """``ssp/native.ssd`` (native plant and controller) packed as the package's SystemStructure.ssd (libcosim and
-    ecos read that one), with the controller bound to the exact step of :data:`EXACT_BINDINGS`."""
+    """``ssp/native.ssd`` (native plant, controller and excitation) packed as the package's SystemStructure.ssd
+    (libcosim and ecos read that one), with the controller bound to the exact step of :data:`EXACT_BINDINGS`."""
     from cosim.native_fmus import build_native_fmu
-    from cosim.build import build_fmu
     from cosim.ssp import pack_ssp
     from cosim.system import SSP_SOURCE
 
@@ -435,7 +434,7 @@ def native_exact_system(host_dir) -> Path:
     files = {"SystemStructure.ssd": SSP_SOURCE / "native.ssd",
              "resources/StewartPlatformNative.fmu": build_native_fmu("StewartPlatformNative", fmus),
              "resources/LADRCNative.fmu": build_native_fmu("LADRCNative", fmus),
-             "resources/BaseExcitation.fmu": build_fmu("BaseExcitation", fmus)}
+             "resources/BaseExcitationNative.fmu": build_native_fmu("BaseExcitationNative", fmus)}
     files.update({p.relative_to(SSP_SOURCE).as_posix(): p for p in SSP_SOURCE.rglob("*.ssv")})
     packed = pack_ssp(host_dir / "StewartIsolation_native.ssp", files=files)
     return _derived_ssp(packed, host_dir / "StewartIsolation_native_1_512.ssp", "controller", EXACT_BINDINGS)
@@ -444,7 +443,7 @@ def native_exact_system(host_dir) -> Path:
 @pytest.mark.parametrize("engine", ["libcosimc", "libecosc"])
 def test_the_native_system_runs_in_the_engines_c_libraries(engine, native_exact_system, libcosimc_run, libecosc_run,
                                                            host_dir):
-    """The native plant and controller (no Python in the loop) in libcosim and ecos from C, at the exact step:
+    """The native plant, controller and excitation (no Python at all) in libcosim and ecos from C, at the exact step:
     equal to our Jacobi run within 1e-12."""
     out = host_dir / f"{engine}_native.csv"
     if engine == "libcosimc":
