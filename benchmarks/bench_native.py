@@ -163,7 +163,8 @@ def native_package_for_other_tools(native, folder: Path) -> Path:
     ``resources/`` as in the package.
     """
     extract(native.path, folder)
-    (folder / native.ssd_name).replace(folder / "SystemStructure.ssd")
+    if native.ssd_name is not None:  # a package that carries the variant beside its own SystemStructure.ssd
+        (folder / native.ssd_name).replace(folder / "SystemStructure.ssd")
     from cosim.ssp import read_ssd
 
     used = {c.source for c in read_ssd(folder).system.components}
