@@ -7,6 +7,7 @@
 4. ``bench_anyhost.py`` - each FMU's calls from a C host and from fmpy, with the project's FMI
    binary and pythonfmu's, and how often a plain fmpy script crashes at exit with each.
 5. ``bench_native.py`` - the native (C) FMUs against the Python ones: one doStep, and the system (ours, ecos, libcosim).
+6. ``bench_kernel.py`` - the compiled stepping kernel against the Python loop and ecospy on one CPU, with the C floor.
 
 Each runs in its own process (with this interpreter). ``--quick`` uses fewer steps and
 repetitions (about 1.5 min in all instead of 8-12 min on 2 vCPUs). The optional
@@ -33,6 +34,7 @@ QUICK = {
     "bench_memory.py": ["--quick"],
     "bench_anyhost.py": ["--quick"],
     "bench_native.py": ["--quick"],
+    "bench_kernel.py": ["--quick"],
 }
 
 
