@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import logging
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
@@ -171,7 +170,8 @@ def measure_sine(sim, input: str, output: str, w: float, *, periods: int = 2, mi
 
 
 # --------------------------------------------------------------------------- parallel execution
-def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = False, desc: str = "") -> list:
+def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = False, desc: str = "",
+                 ssp=None, label: Optional[Callable[[Any], str]] = None) -> list:
     """``[fn(x) for x in items]``, serially or on Dask.
 
     Parameters
@@ -179,8 +179,16 @@ def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = F
     cluster : None, "local", int, str, or dask.distributed.Client
         ``None``: serial in this process. ``"local"`` or an int: a
         ``LocalCluster`` with that many process workers (``"local"``: one per
-        core), started and closed here. A string with ``://``: the address of a
+        core), started and closed here. Another string: the address of a
         running scheduler. A ``Client``: used as is.
+    ssp : path, optional
+        The package that ``fn`` or the items name in a dataclass field ``ssp``: on
+        Dask its bytes are sent to the workers, which run it from their own copy
+        (:mod:`cosim.cluster`), so that a relative path, or a worker on another
+        machine, is no obstacle.
+    label : callable, optional
+        ``label(item)`` names a point in an error message about points that did not
+        finish on the cluster.
     """
     items = list(items)
     if cluster is None:
@@ -191,37 +199,9 @@ def parallel_map(fn: Callable, items: Sequence, cluster=None, progress: bool = F
             bar.update(1)
         bar.close()
         return out
-    from dask.distributed import Client, LocalCluster, as_completed
+    from .cluster import dask_map
 
-    own_cluster = own_client = None
-    if isinstance(cluster, Client):
-        client = cluster
-    elif isinstance(cluster, str) and "://" in cluster:
-        client = own_client = Client(cluster)
-    else:
-        n = os.cpu_count() or 1 if cluster == "local" else int(cluster)
-        # one BLAS thread per worker: the workers are the parallelism (OpenBLAS threads inside
-        # the FMUs only add CPU time); the spawned workers read this at their numpy import
-        for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-            os.environ.setdefault(var, "1")
-        own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.WARNING)
-        client = own_client = Client(own_cluster)
-    try:
-        futures = [client.submit(fn, x, pure=False) for x in items]
-        index = {f.key: i for i, f in enumerate(futures)}
-        out = [None] * len(items)
-        bar = _bar(len(items), progress, desc)
-        for f in as_completed(futures):
-            out[index[f.key]] = f.result()
-            bar.update(1)
-        bar.close()
-        return out
-    finally:
-        if own_client is not None:
-            own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
+    return dask_map(fn, items, cluster, ssp=ssp, progress=progress, desc=desc, label=label)
 
 
 class _NoBar:
@@ -311,7 +291,7 @@ def stepped_sine(ssp, input: str, output: str, w: Sequence[float], *, source: st
                    step_size, scheme, periods, rtol, max_time)
     t0 = time.perf_counter()
     points = parallel_map(job, [float(x) for x in w], cluster=cluster, progress=progress,
-                          desc=f"stepped sine {output}")
+                          desc=f"stepped sine {output}", ssp=job.ssp, label=lambda x: f"w = {x:g} rad/s")
     H = np.array([p.H if p.stable else complex("nan") for p in points])
     return FRF(input, output, "stepped-sine", np.array([p.w for p in points]), H, points=points,
                info={"amplitude": amplitude, "source": source, "wall_time_s": time.perf_counter() - t0,

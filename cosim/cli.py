@@ -34,7 +34,8 @@ call failed (:class:`~cosim.errors.FMICallError`); 4 connection check failed
 (:class:`~cosim.errors.ParameterBindingError`); 7 unknown variable name
 (:class:`~cosim.errors.UnknownVariableError`); 8 an FMU build failed
 (:class:`~cosim.build.BuildError`); 9 any other error of the master
-(:class:`~cosim.errors.CosimError`) or a missing optional package; 130 interrupted;
+(:class:`~cosim.errors.CosimError`) or a missing optional package; 10 the Dask cluster could
+not run the work (:class:`~cosim.cluster.ClusterError`); 130 interrupted;
 141 standard output closed early (``| head``).
 
 Output goes to stdout (results, reports, JSON); errors and notes about side effects
@@ -59,6 +60,7 @@ import numpy as np
 
 from . import __version__
 from .build import FMU_SOURCES, BuildError
+from .cluster import ClusterError
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
 from .recording import MemoryRecorder
@@ -93,6 +95,7 @@ EXIT_CODES: List[Tuple[type, int, str, str]] = [
     (BuildError, 8, "building an FMU failed",
      "Building needs pythonfmu 0.7.0 and a C compiler for the FMUs' binary (without one the build warns and "
      "keeps pythonfmu's, Python hosts only); see fmus/README.md."),
+    (ClusterError, 10, "the Dask cluster could not run the work", ""),
     (CosimError, 9, "the co-simulation failed", "See the message above."),
 ]
 
@@ -108,6 +111,7 @@ exit codes:
   7    unknown variable name (UnknownVariableError)
   8    an FMU build failed (BuildError)
   9    other co-simulation error, or a missing optional package (e.g. h5py)
+  10   the Dask cluster could not run the work (--scheduler unreachable, no workers, points lost)
   130  interrupted (Ctrl-C; partial results are written)
   141  standard output closed early (e.g. piped into head)"""
 

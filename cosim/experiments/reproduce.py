@@ -78,6 +78,11 @@ def _run(task: _Task):
     return task.key, {n: np.asarray(res[n]) for n in res.dtype.names}, time.perf_counter() - t0
 
 
+def _label(task: _Task) -> str:
+    """A task's name in messages: ``fig6 passive 3 (w = 10 rad/s)``, ``fig8 closed``."""
+    return " ".join(str(k) for k in task.key) + (f" (w = {task.w:g} rad/s)" if task.kind == "sine" else "")
+
+
 # --------------------------------------------------------------------------- helpers
 def _db(x):
     with np.errstate(divide="ignore"):
@@ -218,7 +223,8 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
 
     tasks.sort(key=lambda k: -cost(k))
     t = time.perf_counter()
-    results = parallel_map(_run, tasks, cluster=s.cluster, progress=s.progress, desc="co-simulations")
+    results = parallel_map(_run, tasks, cluster=s.cluster, progress=s.progress, desc="co-simulations", ssp=ssp,
+                           label=_label)
     timing["co-simulations (wall)"] = time.perf_counter() - t
     by_key = {k: v for k, v, _ in results}
     cpu = {}

@@ -1,0 +1,431 @@
+"""Independent co-simulations on Dask: a local cluster or a running scheduler, the system shipped along.
+
+:func:`cosim.analysis.parallel_map` (which ``stepped_sine``, ``reproduce`` and
+``regress`` use) hands its Dask case to :func:`dask_map`. The points it runs name
+their system by a path (a field ``ssp`` of the callable or of each item), and a path
+means nothing on a worker that was started in another folder or on another machine.
+So the package travels with the work:
+
+1. **On the client**, :func:`ship` reads the package once: an ``.ssp`` archive as it
+   is; an SSP folder or an ``.ssd`` file whose FMUs are all present is packed first
+   (:func:`cosim.system.pack_folder`; a variant ``.ssd`` becomes the archive's
+   ``SystemStructure.ssd``). The archive's SHA-256 names it; its bytes go to the
+   cluster once, ``client.scatter(data, broadcast=True)``: one copy in every
+   worker's memory, and a worker that joins later (or replaces a dead one) fetches it
+   from a peer when its first point needs it.
+2. **Every task** is ``_run_point(fn, item, shipped, data)``: the small
+   :class:`ShippedSSP` (hash, size, file name, the client's path) and the scattered
+   future, which Dask resolves to the bytes already held by the worker (no transfer
+   per task).
+3. **On the worker**, :func:`materialize` writes the archive once into a cache keyed
+   by the hash, ``<worker local directory>/stewart-cosim-ssp/<sha256>/<file name>``
+   (a temporary file, then ``os.replace``: a point that reads it sees all of it or
+   nothing; Dask removes the worker's local directory when the worker closes). Before
+   the first use it checks that the worker can run it (its stewart-cosim version is
+   the client's, every FMU has a binary for the worker's platform). Then the point's
+   ``ssp`` field is replaced by the cached path and the point runs as it would
+   locally, so the numbers are the local run's.
+
+What a worker needs: stewart-cosim installed (the same version; it brings fmpy, numpy
+and scipy, the Python FMUs' run-time packages of ``resources/requirements.txt``) and
+the client's platform, because the FMUs carry binaries compiled where they were
+built (``binaries/linux64`` here). The Python FMUs' FMI binary runs a Python host's
+own interpreter (a Dask worker is one) through CPython's stable ABI, so the worker's
+Python version need not be the one recorded in the FMU's ``resources/pyfmu.cfg``,
+which is read only by hosts without Python. The native FMUs need libc and libm alone.
+
+Failures: a scheduler that cannot be reached within :data:`CONNECT_TIMEOUT`, a
+cluster without workers for :data:`NO_WORKERS_TIMEOUT`, and points lost with their
+workers more often than the scheduler retries them (``KilledWorker``) raise
+:class:`ClusterError`, which names the address and the points that did not finish.
+A point whose worker dies is run again on another worker by Dask itself. An error of
+a point's own (an FMI call failed) is raised as it would be in a serial run.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import os
+import tempfile
+import time
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+
+from .errors import CosimError, SSPError
+
+__all__ = ["ClusterError", "ShippedSSP", "connect", "ship", "materialize", "dask_map", "CONNECT_TIMEOUT",
+           "NO_WORKERS_TIMEOUT"]
+
+#: seconds to reach a scheduler before giving up
+CONNECT_TIMEOUT = 10.0
+#: seconds a cluster may have no workers while points wait, before giving up
+NO_WORKERS_TIMEOUT = 60.0
+#: folder of the archive cache inside a worker's local directory
+CACHE_FOLDER = "stewart-cosim-ssp"
+
+_HOW_TO_START = ("start one with `dask scheduler` and its workers with `dask worker ADDRESS --nthreads 1` "
+                 "(each in an environment with stewart-cosim installed), check the address and port, or leave "
+                 "out --scheduler to run on the cores of this machine (--serial: in this process)")
+
+
+class ClusterError(CosimError):
+    """The Dask cluster could not run the work: unreachable, no workers, or points lost with their workers.
+
+    Attributes
+    ----------
+    address : str or None
+        The scheduler's address.
+    failed : list of str
+        The points that did not finish (their labels), empty when nothing ran.
+    """
+
+    def __init__(self, message: str, *, address: Optional[str] = None, failed: Sequence[str] = ()):
+        super().__init__(message)
+        self.address = address
+        self.failed = list(failed)
+
+
+# --------------------------------------------------------------------------- connecting
+def connect(cluster) -> Tuple[Any, Callable[[], None]]:
+    """A ``dask.distributed.Client`` for ``cluster`` and a function that closes what was opened here.
+
+    Parameters
+    ----------
+    cluster : "local", int, str or dask.distributed.Client
+        ``"local"`` or an int: a ``LocalCluster`` of that many process workers
+        (``"local"``: one per core), one thread each. Another string: the address of
+        a running scheduler (``tcp://host:8786``; ``host:8786`` means tcp). A
+        ``Client``: used as is (and not closed).
+
+    Raises
+    ------
+    ClusterError
+        The scheduler cannot be reached within :data:`CONNECT_TIMEOUT` seconds.
+    """
+    import logging
+
+    from dask.distributed import Client, LocalCluster
+
+    if isinstance(cluster, Client):
+        return cluster, lambda: None
+    if isinstance(cluster, str) and cluster != "local":
+        try:
+            client = Client(cluster, timeout=CONNECT_TIMEOUT)
+        except Exception as e:  # OSError (refused, timed out), ValueError (scheme), garbage from a non-Dask port
+            reason = str(e).strip() or type(e).__name__
+            raise ClusterError(f"cannot reach the Dask scheduler at {cluster} ({type(e).__name__}: {reason}); "
+                               f"{_HOW_TO_START}", address=cluster) from None
+        return client, client.close
+    n = (os.cpu_count() or 1) if cluster == "local" else int(cluster)
+    # one BLAS thread per worker: the workers are the parallelism (OpenBLAS threads inside
+    # the FMUs only add CPU time); the spawned workers read this at their numpy import
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                         silence_logs=logging.WARNING)
+    client = Client(local)
+
+    def close() -> None:
+        client.close()
+        local.close()
+
+    return client, close
+
+
+# --------------------------------------------------------------------------- shipping
+@dataclass(frozen=True)
+class ShippedSSP:
+    """What a task knows of the package it runs: enough to find it in a worker's cache.
+
+    Attributes
+    ----------
+    sha256 : str
+        The archive's SHA-256 (hex), the cache key.
+    size : int
+        Its size [bytes].
+    name : str
+        Its file name (kept in the cached path, so messages from the worker name it).
+    origin : str
+        The path the client's points name (replaced by the cached path on the worker).
+    version : str
+        The client's stewart-cosim version (a worker with another refuses to run).
+    """
+
+    sha256: str
+    size: int
+    name: str
+    origin: str
+    version: str
+
+
+def _archive_bytes(ssp: str) -> Tuple[bytes, str]:
+    """The package at ``ssp`` as archive bytes, and the archive's file name (folders and .ssd files packed)."""
+    from .system import pack_folder
+
+    p = Path(ssp)
+    if p.is_file() and p.suffix.lower() != ".ssd":
+        return p.read_bytes(), p.name
+    if not p.exists():
+        raise SSPError("no such SSP file or folder to send to the Dask workers", file=str(p))
+    folder, ssd_name = (p.parent, p.name) if p.is_file() else (p, None)
+    name = (folder.resolve().name if ssd_name is None else f"{folder.resolve().name}_{Path(ssd_name).stem}") + ".ssp"
+    with tempfile.TemporaryDirectory(prefix="cosim-ship-") as tmp:
+        # every FMU is in the folder (cosim.system.runnable_ssp packs those that are not): nothing to add
+        archive = pack_folder(folder, Path(tmp) / name, {}, ssd_name)
+        return archive.read_bytes(), name
+
+
+def ship(client, ssp) -> Tuple[ShippedSSP, Any]:
+    """Send the package at ``ssp`` to every worker of ``client``; return its description and the data's future.
+
+    An SSP folder or an ``.ssd`` file is packed into an archive first.
+    """
+    from . import __version__
+
+    data, name = _archive_bytes(str(ssp))
+    shipped = ShippedSSP(hashlib.sha256(data).hexdigest(), len(data), name, str(ssp), __version__)
+    return shipped, client.scatter(data, broadcast=True)
+
+
+#: per worker process: sha256 -> the checked, cached archive
+_materialized: Dict[str, Path] = {}
+
+
+def _cache_dir() -> Path:
+    try:
+        from distributed import get_worker
+
+        base = Path(get_worker().local_directory)
+    except (ImportError, ValueError):  # not on a worker (a direct call)
+        base = Path(tempfile.gettempdir())
+    return base / CACHE_FOLDER
+
+
+def materialize(shipped: ShippedSSP, data: bytes) -> Path:
+    """The archive ``shipped`` describes, as a file in this worker's cache (written once, atomically).
+
+    Raises
+    ------
+    ClusterError
+        ``data`` is not the archive (hash), or this worker's stewart-cosim version differs.
+    SSPError
+        An FMU of the archive has no binary for this worker's platform.
+    """
+    known = _materialized.get(shipped.sha256)
+    if known is not None and known.is_file():
+        return known
+    from . import __version__
+
+    where = _worker_name()
+    if __version__ != shipped.version:
+        raise ClusterError(f"the Dask worker {where} runs stewart-cosim {__version__}, the client "
+                           f"{shipped.version}; install the client's version on the workers")
+    path = _cache_dir() / shipped.sha256 / shipped.name
+    if not (path.is_file() and path.stat().st_size == shipped.size):
+        if hashlib.sha256(data).hexdigest() != shipped.sha256:
+            raise ClusterError(f"the Dask worker {where} received {len(data)} bytes for {shipped.name} that are "
+                               f"not the client's archive (SHA-256 {shipped.sha256[:12]}...)")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".incoming-")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+    check_platform(path, shipped.origin)
+    _materialized[shipped.sha256] = path
+    return path
+
+
+def check_platform(archive: Path, label: str, platform: Optional[str] = None) -> None:
+    """Refuse an archive with an FMU that has no binary for ``platform`` (default: this process's, fmpy's name).
+
+    Raises
+    ------
+    SSPError
+        Naming the FMU, the platform, the binaries it has, and what to do.
+    """
+    if platform is None:
+        from fmpy import platform as fmpy_platform
+
+        platform = fmpy_platform
+    problems = []
+    with zipfile.ZipFile(archive) as outer:
+        for member in outer.namelist():
+            if not member.endswith(".fmu"):
+                continue
+            with outer.open(member) as raw, zipfile.ZipFile(raw) as fmu:
+                platforms = sorted({n.split("/")[1] for n in fmu.namelist()
+                                    if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")})
+            if platform not in platforms:
+                problems.append(f"{member} has binaries for {', '.join(platforms) or 'no platform'}")
+    if problems:
+        raise SSPError(f"the Dask worker {_worker_name()} ({platform}) cannot run these FMUs: "
+                       + "; ".join(problems) + f". Run the workers on the platform the FMUs were built for, "
+                       "or build them there (`stewart-cosim build`) and send that package", file=label)
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        import socket
+
+        return socket.gethostname()
+
+
+def _relocated(obj, origin: str, path: str):
+    """``obj`` with its ``ssp`` field set to ``path`` if it is a dataclass naming ``origin``; else ``obj``."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type) and getattr(obj, "ssp", None) == origin:
+        return dataclasses.replace(obj, ssp=path)
+    return obj
+
+
+def _run_point(fn, item, shipped: Optional[ShippedSSP], data: Optional[bytes]):
+    """The task: put the shipped package in place, point ``fn`` and ``item`` at it, run ``fn(item)``."""
+    if shipped is not None:
+        local = str(materialize(shipped, data))
+        fn, item = _relocated(fn, shipped.origin, local), _relocated(item, shipped.origin, local)
+    return fn(item)
+
+
+# --------------------------------------------------------------------------- running
+def dask_map(fn: Callable, items: Sequence, cluster, ssp=None, progress: bool = False, desc: str = "",
+             label: Optional[Callable[[Any], str]] = None) -> list:
+    """``[fn(x) for x in items]`` on Dask, the package at ``ssp`` shipped to the workers.
+
+    Parameters
+    ----------
+    fn : callable
+        Picklable; run as ``fn(item)`` on a worker.
+    items : sequence
+        One task each.
+    cluster
+        See :func:`connect`.
+    ssp : path, optional
+        The package that ``fn`` or the items name in a dataclass field ``ssp`` (equal to
+        ``str(ssp)``); shipped as the module docstring says. ``None``: nothing shipped,
+        paths are used as they are.
+    progress, desc
+        A progress bar on stderr.
+    label : callable, optional
+        ``label(item)`` names a point in messages (default ``repr``).
+
+    Raises
+    ------
+    ClusterError
+        See :func:`connect`; also when points could not finish: every such point is named.
+    Exception
+        An error raised by ``fn`` itself (the first to arrive; the other points are cancelled), as a
+        serial run raises it.
+    """
+    from dask.distributed import wait
+
+    from .analysis import _bar
+
+    items = list(items)
+    label = label or repr
+    client, close = connect(cluster)
+    address = getattr(client.scheduler, "address", None) or str(cluster)
+    try:
+        _wait_for_workers(client, address)
+        shipped, data = ship(client, ssp) if ssp is not None else (None, None)
+        futures = [client.submit(_run_point, fn, x, shipped, data, pure=False) for x in items]
+        index = {f.key: i for i, f in enumerate(futures)}
+        out: List[Any] = [None] * len(items)
+        errors: Dict[int, BaseException] = {}
+        lost: Dict[int, str] = {}
+        bar = _bar(len(items), progress, desc)
+        pending = set(futures)
+        idle_since = None
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                done = set()
+            for f in done:
+                i = index[f.key]
+                if f.status == "finished":
+                    out[i] = f.result()
+                elif f.status == "error":
+                    e = f.exception()
+                    if _is_cluster_failure(e):
+                        lost[i] = f"{type(e).__name__}: {e}"
+                    else:
+                        errors[i] = e
+                else:  # cancelled: the scheduler went away, or dropped the task
+                    lost[i] = f"{f.status}"
+                bar.update(1)
+            if errors:
+                break
+            if pending and not done:
+                idle_since = _check_workers(client, address, idle_since, [label(items[index[f.key]])
+                                                                          for f in pending])
+        bar.close()
+        if errors:
+            for f in futures:
+                f.cancel()
+            raise errors[min(errors)]
+        if lost:
+            names = [label(items[i]) for i in sorted(lost)]
+            reasons = sorted(set(lost.values()))
+            raise ClusterError(f"{len(lost)} of {len(items)} points did not finish on the Dask cluster at {address}: "
+                               + "; ".join(names) + f" ({'; '.join(reasons)[:400]}). Their workers died or the "
+                               "scheduler gave up on them (Dask retries a point whose worker dies, up to "
+                               "distributed.scheduler.allowed-failures times); check the workers' logs "
+                               "and run again", address=address, failed=names)
+        return out
+    finally:
+        close()
+
+
+def _is_cluster_failure(e: BaseException) -> bool:
+    from distributed.scheduler import KilledWorker
+
+    try:
+        from distributed.comm.core import CommClosedError
+    except ImportError:  # pragma: no cover - older distributed
+        CommClosedError = OSError
+    return isinstance(e, (KilledWorker, CommClosedError))
+
+
+def _n_workers(client) -> int:
+    return len(client.scheduler_info().get("workers", {}))
+
+
+def _wait_for_workers(client, address: str) -> None:
+    if _n_workers(client):
+        return
+    try:
+        client.wait_for_workers(1, timeout=NO_WORKERS_TIMEOUT)
+    except TimeoutError:
+        raise ClusterError(f"the Dask scheduler at {address} has no workers (waited {NO_WORKERS_TIMEOUT:g} s); "
+                           f"start them with `dask worker {address} --nthreads 1` in an environment with "
+                           "stewart-cosim installed", address=address) from None
+
+
+def _check_workers(client, address: str, idle_since: Optional[float], waiting: List[str]) -> Optional[float]:
+    """Raise when the cluster has had no workers for :data:`NO_WORKERS_TIMEOUT` while points wait."""
+    try:
+        n = _n_workers(client)
+    except Exception:  # the scheduler is reconnecting; the futures' state will say
+        return idle_since
+    if n:
+        return None
+    now = time.monotonic()
+    if idle_since is None:
+        return now
+    if now - idle_since > NO_WORKERS_TIMEOUT:
+        raise ClusterError(f"the Dask cluster at {address} has had no workers for {NO_WORKERS_TIMEOUT:g} s; "
+                           f"{len(waiting)} points did not run: " + "; ".join(waiting) + ". Start workers with "
+                           f"`dask worker {address} --nthreads 1` and run again", address=address, failed=waiting)
+    return idle_since

@@ -1,0 +1,294 @@
+"""Running on a Dask cluster of real processes: ``dask scheduler`` and two ``dask worker`` started here.
+
+The workers run in a folder of their own, so a path that the client's command names
+(the default relative ``build/StewartIsolation.ssp``) does not exist for them: the
+package reaches them as bytes (:mod:`cosim.cluster`). Each run is compared with a
+run in one process, number for number. A worker killed while it runs a point costs
+nothing but time. A scheduler that is not there is one short message.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import zipfile
+from pathlib import Path
+from typing import List
+
+import pytest
+
+from cosim.analysis import stepped_sine
+from cosim.cluster import check_platform
+from cosim.errors import SSPError
+
+pytestmark = pytest.mark.fmu
+
+BIN = Path(sys.executable).parent
+IN, OUT = "excitation.base.pose[1]", "plant.payload.pose[1]"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _env() -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = "1"
+    return env
+
+
+class DaskCluster:
+    """A scheduler and ``n`` workers (``--nthreads 1``, no nanny), each a process of its own, in ``root``."""
+
+    def __init__(self, root: Path, n: int = 2):
+        self.root = root
+        root.mkdir(parents=True, exist_ok=True)
+        self.procs: List[subprocess.Popen] = []
+        self.logs: List[Path] = []
+        self.address = f"tcp://127.0.0.1:{_free_port()}"
+        self.worker_dirs: List[Path] = []
+        self.client = None
+        try:
+            self._start(n)
+        except BaseException:
+            self.close()
+            raise
+
+    def _spawn(self, name: str, argv: List[str], cwd: Path) -> subprocess.Popen:
+        log = self.root / f"{name}.log"
+        self.logs.append(log)
+        with open(log, "w") as fh:
+            proc = subprocess.Popen([str(BIN / "dask"), *argv], cwd=cwd, stdout=fh, stderr=subprocess.STDOUT,
+                                    env=_env())
+        self.procs.append(proc)
+        return proc
+
+    def _start(self, n: int) -> None:
+        from distributed import Client
+
+        port = self.address.rsplit(":", 1)[1]
+        self._spawn("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard",
+                                        "--dashboard-address", "127.0.0.1:0"], self.root)
+        cwd = self.root / "workers"  # not the client's folder: build/... does not exist here
+        cwd.mkdir()
+        for i in range(n):
+            local = cwd / f"w{i}"
+            self.worker_dirs.append(local)
+            self._spawn(f"worker{i}", ["worker", self.address, "--nthreads", "1", "--no-nanny", "--host",
+                                       "127.0.0.1", "--worker-port", str(_free_port()), "--no-dashboard",
+                                       "--local-directory", str(local), "--name", f"w{i}"], cwd)
+        self.client = Client(self.address, timeout=60)
+        self.client.wait_for_workers(n, timeout=120)
+
+    @property
+    def workers(self) -> List[subprocess.Popen]:
+        return self.procs[1:]
+
+    def cached(self, i: int) -> List[Path]:
+        """The archives in worker ``i``'s cache."""
+        return sorted(self.worker_dirs[i].rglob("stewart-cosim-ssp/*/*.ssp"))
+
+    def log_tail(self) -> str:
+        return "\n".join(f"--- {p.name}\n" + "\n".join(p.read_text(errors="replace").splitlines()[-15:])
+                         for p in self.logs if p.exists())
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                p.terminate()
+        for p in reversed(self.procs):
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    c = DaskCluster(tmp_path_factory.mktemp("dask"))
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def own_cluster(tmp_path):
+    """A cluster for one test (which may kill its workers)."""
+    c = DaskCluster(tmp_path / "dask")
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def client_dir(tmp_path, default_system):
+    """The folder the command runs in, with the session's build as its ``build/`` (FMUs up to date)."""
+    d = tmp_path / "client"
+    d.mkdir()
+    shutil.copytree(default_system.build_dir, d / "build")
+    return d
+
+
+def _cli(cwd: Path, *argv, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([str(BIN / "stewart-cosim"), *map(str, argv)], cwd=cwd, capture_output=True, text=True,
+                          env=_env(), timeout=timeout)
+
+
+def _frf(cwd: Path, json_name: str, *extra) -> subprocess.CompletedProcess:
+    return _cli(cwd, "frf", *extra, "--in", IN, "--out", OUT, "--json", json_name)
+
+
+def _points(path: Path) -> List[tuple]:
+    """What a run computed, per point (no wall times)."""
+    d = json.loads(path.read_text())
+    return [(p["w"], tuple(p["H"]), p["steps"], p["input_amplitude"], p["output_amplitude"], p["converged"])
+            for p in d["points"]]
+
+
+def _clean(stderr: str) -> None:
+    """Nothing of Dask's on the console: no log lines, no traceback."""
+    noise = [line for line in stderr.splitlines() if "INFO" in line or "distributed." in line
+             or "Traceback" in line]
+    assert not noise, stderr
+
+
+def test_default_relative_path_runs_on_workers_elsewhere_and_equals_a_local_run(cluster, client_dir):
+    """``frf`` with no SSP (``build/StewartIsolation.ssp``, relative to the client's folder) on the scheduler."""
+    w = "1,10,60.6,300,1000"
+    remote = _frf(client_dir, "remote.json", "--w", w, "--scheduler", cluster.address)
+    assert remote.returncode == 0, remote.stderr + cluster.log_tail()
+    _clean(remote.stderr)
+    assert not (cluster.root / "workers" / "build").exists()
+    local = _frf(client_dir, "local.json", "--w", w, "--serial")
+    assert local.returncode == 0, local.stderr
+    assert _points(client_dir / "remote.json") == _points(client_dir / "local.json")
+    assert remote.stdout.replace("remote.json", "") == local.stdout.replace("local.json", "")
+    # every worker that ran a point holds one archive, the client's bytes, under its hash
+    sha = hashlib.sha256((client_dir / "build" / "StewartIsolation.ssp").read_bytes()).hexdigest()
+    cached = cluster.cached(0) + cluster.cached(1)
+    assert cached and all(p.parent.name == sha and p.name == "StewartIsolation.ssp" for p in cached), cached
+    assert all(hashlib.sha256(p.read_bytes()).hexdigest() == sha for p in cached)
+
+
+def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(cluster, client_dir):
+    """A variant ``.ssd`` in a folder that holds its FMUs (the Python plant with our FMI binary, the native
+    controller): packed on the client, cached on the workers under the packed archive's hash, and equal to
+    the local run."""
+    from cosim.system import SSP_SOURCE, runnable_ssp
+
+    packed = runnable_ssp(SSP_SOURCE / "native_controller.ssd", client_dir / "build")  # builds LADRCNative
+    variant = client_dir / "variant"
+    with zipfile.ZipFile(packed.path) as z:
+        z.extractall(variant)
+        assert {"resources/StewartPlatform.fmu", "resources/LADRCNative.fmu"} <= set(z.namelist())
+    (variant / "SystemStructure.ssd").rename(variant / "native_controller.ssd")
+    ssd = "variant/native_controller.ssd"  # relative, and not an archive: the workers cannot open it
+    remote = _frf(client_dir, "remote.json", ssd, "--w", "60.6,300", "--scheduler", cluster.address)
+    assert remote.returncode == 0, remote.stderr + cluster.log_tail()
+    _clean(remote.stderr)
+    local = _frf(client_dir, "local.json", ssd, "--w", "60.6,300", "--serial")
+    assert local.returncode == 0, local.stderr
+    assert _points(client_dir / "remote.json") == _points(client_dir / "local.json")
+    names = {p.name for p in cluster.cached(0) + cluster.cached(1)}
+    assert "variant_native_controller.ssp" in names, names
+
+
+def test_a_worker_killed_mid_run_costs_nothing_but_time(own_cluster, client_dir, default_system):
+    """SIGKILL a worker while it runs a point: Dask runs that point again on the other worker; the command
+    succeeds with the numbers of a run in one process."""
+    w = [1.0, 1.25, 1.6, 2.0]
+    run = subprocess.Popen([str(BIN / "stewart-cosim"), "frf", "--in", IN, "--out", OUT, "--json", "remote.json",
+                            "--w", ",".join(map(str, w)), "--scheduler", own_cluster.address],
+                           cwd=client_dir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        victim = None
+        deadline = time.monotonic() + 120
+        while victim is None and time.monotonic() < deadline and run.poll() is None:
+            victim = next((i for i in range(2) if own_cluster.cached(i)), None)  # it has started a point
+            time.sleep(0.05)
+        assert victim is not None, "no worker started a point\n" + own_cluster.log_tail()
+        time.sleep(0.3)  # inside the point (each takes more than a second)
+        assert run.poll() is None
+        own_cluster.workers[victim].send_signal(signal.SIGKILL)
+        own_cluster.workers[victim].wait(timeout=10)
+        out, err = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    assert run.returncode == 0, err + own_cluster.log_tail()
+    _clean(err)
+    reference = stepped_sine(default_system.ssp, IN, OUT, w)
+    got = json.loads((client_dir / "remote.json").read_text())["points"]
+    assert [complex(*p["H"]) for p in got] == list(reference.H)
+    assert [p["steps"] for p in got] == [p.steps for p in reference.points]
+    scheduler_log = own_cluster.logs[0].read_text()
+    assert "Remove worker" in scheduler_log, scheduler_log[-2000:]
+
+
+def test_an_unreachable_scheduler_is_one_paragraph_naming_the_address(client_dir):
+    address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
+    t0 = time.monotonic()
+    done = _cli(client_dir, "frf", "--in", IN, "--out", OUT, "--w", "60", "--scheduler", address, timeout=120)
+    elapsed = time.monotonic() - t0
+    assert done.returncode == 10, done.stderr
+    assert elapsed < 40, elapsed  # the connection timeout (10 s), the start-up and the packing
+    assert "Traceback" not in done.stderr
+    error = done.stderr[done.stderr.index("error:"):]
+    assert len(error.strip().splitlines()) <= 3, error
+    assert f"cannot reach the Dask scheduler at {address}" in error
+    assert "dask scheduler" in error and "--serial" in error
+
+
+def test_a_scheduler_address_without_scheme_means_tcp(cluster, client_dir):
+    done = _cli(client_dir, "frf", "--in", IN, "--out", OUT, "--w", "300", "--scheduler",
+                cluster.address.replace("tcp://", ""))
+    assert done.returncode == 0, done.stderr
+    _clean(done.stderr)
+
+
+def test_an_fmu_without_a_binary_for_the_workers_platform_is_named(default_system):
+    """The check a worker makes before running: the FMUs carry binaries of the platform they were built on."""
+    check_platform(default_system.ssp, "StewartIsolation.ssp")  # this machine's: no complaint
+    with pytest.raises(SSPError) as e:
+        check_platform(default_system.ssp, "StewartIsolation.ssp", platform="darwin64")
+    text = str(e.value)
+    assert "(darwin64) cannot run these FMUs" in text
+    assert "resources/StewartPlatform.fmu has binaries for linux64" in text
+    assert "StewartIsolation.ssp" in text
+
+
+@pytest.mark.slow
+def test_reproduce_on_a_scheduler_equals_a_local_run(cluster, client_dir):
+    """``reproduce --points 5`` with the default relative SSP: results.json equal, timings and provenance aside."""
+    remote = _cli(client_dir, "reproduce", "--points", "5", "--out", "remote", "--scheduler", cluster.address,
+                  timeout=1200)
+    assert remote.returncode == 0, remote.stderr + cluster.log_tail()
+    _clean(remote.stderr)
+    local = _cli(client_dir, "reproduce", "--points", "5", "--out", "local", "--workers", "2", timeout=1200)
+    assert local.returncode == 0, local.stderr
+
+    def numbers(folder):
+        d = json.loads((client_dir / folder / "results.json").read_text())
+        d.pop("provenance")
+        d.pop("timing_s", None)
+        return _strip_times(d)
+
+    assert numbers("remote") == numbers("local")
+
+
+def _strip_times(x):
+    if isinstance(x, dict):
+        return {k: _strip_times(v) for k, v in x.items() if k not in ("wall_time", "wall_time_s", "cpu_time_s")}
+    if isinstance(x, list):
+        return [_strip_times(v) for v in x]
+    return x
