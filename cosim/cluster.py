@@ -9,21 +9,25 @@ So the package travels with the work:
 1. **On the client**, :func:`ship` reads the package once: an ``.ssp`` archive as it
    is; an SSP folder or an ``.ssd`` file whose FMUs are all present is packed first
    (:func:`cosim.system.pack_folder`; a variant ``.ssd`` becomes the archive's
-   ``SystemStructure.ssd``). The archive's SHA-256 names it; its bytes go to the
-   cluster once, ``client.scatter(data, broadcast=True)``: one copy in every
-   worker's memory, and a worker that joins later (or replaces a dead one) fetches it
-   from a peer when its first point needs it.
-2. **Every task** is ``_run_point(fn, item, shipped, data)``: the small
-   :class:`ShippedSSP` (hash, size, file name, the client's path) and the scattered
-   future, which Dask resolves to the bytes already held by the worker (no transfer
-   per task).
-3. **On the worker**, :func:`materialize` writes the archive once into a cache keyed
-   by the hash, ``<worker local directory>/stewart-cosim-ssp/<sha256>/<file name>``
+   ``SystemStructure.ssd``). The archive's SHA-256 names it. Its bytes go to the
+   cluster once per run in a Dask *worker plugin* (``client.register_plugin``): the
+   scheduler holds it and hands it to every worker, once each, both those running
+   now and any that joins later (a replacement for a dead one). Scattered data
+   (``client.scatter(..., broadcast=True)``) would not survive a worker's death:
+   Dask's memory manager trims the broadcast copies to one, and the scheduler
+   reports that copy lost with its worker, cancelling every point that needs it
+   (seen in ``tests/system/test_cluster.py``). The plugin is removed when the run ends.
+2. **Every task** is ``_run_point(fn, item, shipped)``, with the small
+   :class:`ShippedSSP` (hash, size, file name, the client's path, the plugin's name):
+   no bytes per task.
+3. **On the worker**, the plugin's set-up writes the archive into a cache keyed by
+   the hash, ``<worker local directory>/stewart-cosim-ssp/<sha256>/<file name>``
    (a temporary file, then ``os.replace``: a point that reads it sees all of it or
-   nothing; Dask removes the worker's local directory when the worker closes). Before
-   the first use it checks that the worker can run it (its stewart-cosim version is
-   the client's, every FMU has a binary for the worker's platform). Then the point's
-   ``ssp`` field is replaced by the cached path and the point runs as it would
+   nothing; Dask removes the worker's local directory when the worker closes). The
+   task's :func:`materialize` finds it there (or writes it from the plugin's bytes),
+   and checks, once per worker process, that the worker can run it: its stewart-cosim
+   version is the client's, every FMU has a binary for the worker's platform. Then the
+   point's ``ssp`` field is replaced by the cached path and the point runs as it would
    locally, so the numbers are the local run's.
 
 What a worker needs: stewart-cosim installed (the same version; it brings fmpy, numpy
@@ -48,6 +52,7 @@ import hashlib
 import os
 import tempfile
 import time
+import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +69,8 @@ CONNECT_TIMEOUT = 10.0
 NO_WORKERS_TIMEOUT = 60.0
 #: folder of the archive cache inside a worker's local directory
 CACHE_FOLDER = "stewart-cosim-ssp"
+#: the Dask keys of the points: ``cosim-point-<run>-<index of the item>``
+TASK_PREFIX = "cosim-point"
 
 _HOW_TO_START = ("start one with `dask scheduler` and its workers with `dask worker ADDRESS --nthreads 1` "
                  "(each in an environment with stewart-cosim installed), check the address and port, or leave "
@@ -137,7 +144,7 @@ def connect(cluster) -> Tuple[Any, Callable[[], None]]:
 # --------------------------------------------------------------------------- shipping
 @dataclass(frozen=True)
 class ShippedSSP:
-    """What a task knows of the package it runs: enough to find it in a worker's cache.
+    """What a task knows of the package it runs: enough to find it on its worker.
 
     Attributes
     ----------
@@ -151,6 +158,8 @@ class ShippedSSP:
         The path the client's points name (replaced by the cached path on the worker).
     version : str
         The client's stewart-cosim version (a worker with another refuses to run).
+    plugin : str
+        The name of the worker plugin that carries the bytes (one per run).
     """
 
     sha256: str
@@ -158,6 +167,7 @@ class ShippedSSP:
     name: str
     origin: str
     version: str
+    plugin: str
 
 
 def _archive_bytes(ssp: str) -> Tuple[bytes, str]:
@@ -177,68 +187,134 @@ def _archive_bytes(ssp: str) -> Tuple[bytes, str]:
         return archive.read_bytes(), name
 
 
-def ship(client, ssp) -> Tuple[ShippedSSP, Any]:
-    """Send the package at ``ssp`` to every worker of ``client``; return its description and the data's future.
+class _ArchivePlugin:
+    """A Dask worker plugin that carries the archive and writes it into each worker's cache at set-up.
 
-    An SSP folder or an ``.ssd`` file is packed into an archive first.
+    (Made a ``distributed.WorkerPlugin`` by :func:`_plugin_class`, so that importing this module does
+    not import Dask.)
+    """
+
+    def __init__(self, shipped: ShippedSSP, data: bytes):
+        self.shipped = shipped
+        self.data = data
+        self.name = shipped.plugin
+
+    def setup(self, worker) -> None:
+        _write_cached(Path(worker.local_directory) / CACHE_FOLDER, self.shipped, self.data)
+
+
+_PLUGIN_CLASS = None
+
+
+def _plugin_class():
+    global _PLUGIN_CLASS
+    if _PLUGIN_CLASS is None:
+        from distributed.diagnostics.plugin import WorkerPlugin
+
+        _PLUGIN_CLASS = type("ArchivePlugin", (_ArchivePlugin, WorkerPlugin), {"__module__": __name__})
+    return _PLUGIN_CLASS
+
+
+def __getattr__(name: str):
+    """``cosim.cluster.ArchivePlugin`` made on first use (a worker unpickling the plugin asks for it)."""
+    if name == "ArchivePlugin":
+        return _plugin_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def ship(client, ssp) -> Tuple[ShippedSSP, Callable[[], None]]:
+    """Send the package at ``ssp`` to every worker of ``client`` (and to any that joins later).
+
+    An SSP folder or an ``.ssd`` file is packed into an archive first. The bytes travel in
+    a worker plugin, which the scheduler keeps and hands to every worker when it joins
+    (scattered data would not do: Dask keeps a single replica of it, which dies with its
+    worker). Returns the archive's description and a function that unregisters the plugin.
+
+    Raises
+    ------
+    ClusterError
+        A worker cannot take the plugin (e.g. stewart-cosim is not installed there).
     """
     from . import __version__
 
     data, name = _archive_bytes(str(ssp))
-    shipped = ShippedSSP(hashlib.sha256(data).hexdigest(), len(data), name, str(ssp), __version__)
-    return shipped, client.scatter(data, broadcast=True)
+    sha = hashlib.sha256(data).hexdigest()
+    shipped = ShippedSSP(sha, len(data), name, str(ssp), __version__, f"stewart-cosim-ssp-{uuid.uuid4().hex[:12]}")
+    try:
+        client.register_plugin(_plugin_class()(shipped, data), name=shipped.plugin)
+    except Exception as e:
+        raise ClusterError(f"cannot send {name} to the Dask workers ({type(e).__name__}: {e}); every worker needs "
+                           "stewart-cosim installed, the client's version") from None
+
+    def unregister() -> None:
+        try:
+            client.unregister_worker_plugin(shipped.plugin)
+        except Exception:  # the scheduler is gone: nothing left to clean
+            pass
+
+    return shipped, unregister
+
+
+def _write_cached(folder: Path, shipped: ShippedSSP, data: bytes) -> Path:
+    """``folder/<sha256>/<name>``, written once (a temporary file, then ``os.replace``)."""
+    path = folder / shipped.sha256 / shipped.name
+    if path.is_file() and path.stat().st_size == shipped.size:
+        return path
+    if hashlib.sha256(data).hexdigest() != shipped.sha256:
+        raise ClusterError(f"the Dask worker {_worker_name()} received {len(data)} bytes for {shipped.name} that "
+                           f"are not the client's archive (SHA-256 {shipped.sha256[:12]}...)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".incoming-")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
 
 
 #: per worker process: sha256 -> the checked, cached archive
 _materialized: Dict[str, Path] = {}
 
 
-def _cache_dir() -> Path:
-    try:
-        from distributed import get_worker
+def materialize(shipped: ShippedSSP) -> Path:
+    """The archive ``shipped`` describes, as a checked file in this worker's cache.
 
-        base = Path(get_worker().local_directory)
-    except (ImportError, ValueError):  # not on a worker (a direct call)
-        base = Path(tempfile.gettempdir())
-    return base / CACHE_FOLDER
-
-
-def materialize(shipped: ShippedSSP, data: bytes) -> Path:
-    """The archive ``shipped`` describes, as a file in this worker's cache (written once, atomically).
+    Written by the run's worker plugin when the worker took it; written here from the
+    plugin's bytes if it is not there (yet). Checked once per worker process.
 
     Raises
     ------
     ClusterError
-        ``data`` is not the archive (hash), or this worker's stewart-cosim version differs.
+        This worker's stewart-cosim version differs, or it has neither the file nor the plugin.
     SSPError
         An FMU of the archive has no binary for this worker's platform.
     """
     known = _materialized.get(shipped.sha256)
     if known is not None and known.is_file():
         return known
+    from distributed import get_worker
+
     from . import __version__
 
-    where = _worker_name()
+    worker = get_worker()
     if __version__ != shipped.version:
-        raise ClusterError(f"the Dask worker {where} runs stewart-cosim {__version__}, the client "
+        raise ClusterError(f"the Dask worker {worker.address} runs stewart-cosim {__version__}, the client "
                            f"{shipped.version}; install the client's version on the workers")
-    path = _cache_dir() / shipped.sha256 / shipped.name
+    folder = Path(worker.local_directory) / CACHE_FOLDER
+    path = folder / shipped.sha256 / shipped.name
     if not (path.is_file() and path.stat().st_size == shipped.size):
-        if hashlib.sha256(data).hexdigest() != shipped.sha256:
-            raise ClusterError(f"the Dask worker {where} received {len(data)} bytes for {shipped.name} that are "
-                               f"not the client's archive (SHA-256 {shipped.sha256[:12]}...)")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".incoming-")
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        plugin = worker.plugins.get(shipped.plugin)
+        if plugin is None:
+            raise ClusterError(f"the Dask worker {worker.address} has neither {shipped.name} (SHA-256 "
+                               f"{shipped.sha256[:12]}...) in {folder} nor the plugin {shipped.plugin} that brings "
+                               "it; see the worker's log")
+        path = _write_cached(folder, shipped, plugin.data)
     check_platform(path, shipped.origin)
     _materialized[shipped.sha256] = path
     return path
@@ -268,7 +344,7 @@ def check_platform(archive: Path, label: str, platform: Optional[str] = None) ->
                 problems.append(f"{member} has binaries for {', '.join(platforms) or 'no platform'}")
     if problems:
         raise SSPError(f"the Dask worker {_worker_name()} ({platform}) cannot run these FMUs: "
-                       + "; ".join(problems) + f". Run the workers on the platform the FMUs were built for, "
+                       + "; ".join(problems) + ". Run the workers on the platform the FMUs were built for, "
                        "or build them there (`stewart-cosim build`) and send that package", file=label)
 
 
@@ -290,10 +366,10 @@ def _relocated(obj, origin: str, path: str):
     return obj
 
 
-def _run_point(fn, item, shipped: Optional[ShippedSSP], data: Optional[bytes]):
-    """The task: put the shipped package in place, point ``fn`` and ``item`` at it, run ``fn(item)``."""
+def _run_point(fn, item, shipped: Optional[ShippedSSP]):
+    """The task: find the shipped package, point ``fn`` and ``item`` at it, run ``fn(item)``."""
     if shipped is not None:
-        local = str(materialize(shipped, data))
+        local = str(materialize(shipped))
         fn, item = _relocated(fn, shipped.origin, local), _relocated(item, shipped.origin, local)
     return fn(item)
 
@@ -328,8 +404,6 @@ def dask_map(fn: Callable, items: Sequence, cluster, ssp=None, progress: bool = 
         An error raised by ``fn`` itself (the first to arrive; the other points are cancelled), as a
         serial run raises it.
     """
-    from dask.distributed import wait
-
     from .analysis import _bar
 
     items = list(items)
@@ -338,54 +412,64 @@ def dask_map(fn: Callable, items: Sequence, cluster, ssp=None, progress: bool = 
     address = getattr(client.scheduler, "address", None) or str(cluster)
     try:
         _wait_for_workers(client, address)
-        shipped, data = ship(client, ssp) if ssp is not None else (None, None)
-        futures = [client.submit(_run_point, fn, x, shipped, data, pure=False) for x in items]
-        index = {f.key: i for i, f in enumerate(futures)}
-        out: List[Any] = [None] * len(items)
-        errors: Dict[int, BaseException] = {}
-        lost: Dict[int, str] = {}
-        bar = _bar(len(items), progress, desc)
-        pending = set(futures)
-        idle_since = None
-        while pending:
-            try:
-                done, pending = wait(pending, timeout=2.0, return_when="FIRST_COMPLETED")
-            except TimeoutError:
-                done = set()
-            for f in done:
-                i = index[f.key]
-                if f.status == "finished":
-                    out[i] = f.result()
-                elif f.status == "error":
-                    e = f.exception()
-                    if _is_cluster_failure(e):
-                        lost[i] = f"{type(e).__name__}: {e}"
-                    else:
-                        errors[i] = e
-                else:  # cancelled: the scheduler went away, or dropped the task
-                    lost[i] = f"{f.status}"
-                bar.update(1)
-            if errors:
-                break
-            if pending and not done:
-                idle_since = _check_workers(client, address, idle_since, [label(items[index[f.key]])
-                                                                          for f in pending])
-        bar.close()
-        if errors:
-            for f in futures:
-                f.cancel()
-            raise errors[min(errors)]
-        if lost:
-            names = [label(items[i]) for i in sorted(lost)]
-            reasons = sorted(set(lost.values()))
-            raise ClusterError(f"{len(lost)} of {len(items)} points did not finish on the Dask cluster at {address}: "
-                               + "; ".join(names) + f" ({'; '.join(reasons)[:400]}). Their workers died or the "
-                               "scheduler gave up on them (Dask retries a point whose worker dies, up to "
-                               "distributed.scheduler.allowed-failures times); check the workers' logs "
-                               "and run again", address=address, failed=names)
-        return out
+        shipped, unregister = ship(client, ssp) if ssp is not None else (None, lambda: None)
+        try:
+            return _gather(client, address, fn, items, shipped, _bar(len(items), progress, desc), label)
+        finally:
+            unregister()
     finally:
         close()
+
+
+def _gather(client, address: str, fn, items: list, shipped: Optional[ShippedSSP], bar, label) -> list:
+    from dask.distributed import wait
+
+    run = uuid.uuid4().hex[:12]
+    futures = [client.submit(_run_point, fn, x, shipped, key=f"{TASK_PREFIX}-{run}-{i}")
+               for i, x in enumerate(items)]
+    index = {f.key: i for i, f in enumerate(futures)}
+    out: List[Any] = [None] * len(items)
+    errors: Dict[int, BaseException] = {}
+    lost: Dict[int, str] = {}
+    pending = set(futures)
+    idle_since = None
+    while pending and not errors:
+        try:
+            wait(list(pending), timeout=2.0, return_when="FIRST_COMPLETED")
+        except Exception:  # a timeout, or futures cancelled: their states say which
+            pass
+        done = {f for f in pending if f.done()}
+        pending -= done
+        for f in done:
+            i = index[f.key]
+            if f.status == "finished":
+                out[i] = f.result()
+            elif f.status == "error" and not _is_cluster_failure(f.exception()):
+                errors[i] = f.exception()
+            else:  # the scheduler gave up on it (KilledWorker), or cancelled it (lost connection)
+                try:
+                    f.result(timeout=0)
+                    reason = f.status
+                except Exception as e:
+                    reason = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
+                lost[i] = reason
+            bar.update(1)
+        if pending and not done:
+            idle_since = _check_workers(client, address, idle_since, [label(items[index[f.key]]) for f in pending])
+    bar.close()
+    if errors:
+        for f in futures:
+            f.cancel()
+        raise errors[min(errors)]
+    if lost:
+        names = [label(items[i]) for i in sorted(lost)]
+        reasons = "; ".join(sorted(set(lost.values())))
+        raise ClusterError(f"{len(lost)} of {len(items)} points did not finish on the Dask cluster at {address}: "
+                           + "; ".join(names) + f" ({reasons[:300]}). Their workers died or the scheduler gave up "
+                           "on them (Dask runs a point again when its worker dies, up to "
+                           "distributed.scheduler.allowed-failures times); check the workers' logs and run again",
+                           address=address, failed=names)
+    return out
 
 
 def _is_cluster_failure(e: BaseException) -> bool:

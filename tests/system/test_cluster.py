@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -19,12 +20,12 @@ import sys
 import time
 import zipfile
 from pathlib import Path
-from typing import List
+from typing import Dict, List, Optional
 
 import pytest
 
 from cosim.analysis import stepped_sine
-from cosim.cluster import check_platform
+from cosim.cluster import TASK_PREFIX, check_platform
 from cosim.errors import SSPError
 
 pytestmark = pytest.mark.fmu
@@ -48,8 +49,9 @@ def _env() -> dict:
 class DaskCluster:
     """A scheduler and ``n`` workers (``--nthreads 1``, no nanny), each a process of its own, in ``root``."""
 
-    def __init__(self, root: Path, n: int = 2):
+    def __init__(self, root: Path, n: int = 2, scheduler_env: Optional[Dict[str, str]] = None):
         self.root = root
+        self.scheduler_env = scheduler_env or {}
         root.mkdir(parents=True, exist_ok=True)
         self.procs: List[subprocess.Popen] = []
         self.logs: List[Path] = []
@@ -62,12 +64,12 @@ class DaskCluster:
             self.close()
             raise
 
-    def _spawn(self, name: str, argv: List[str], cwd: Path) -> subprocess.Popen:
+    def _spawn(self, name: str, argv: List[str], cwd: Path, env: Optional[Dict[str, str]] = None):
         log = self.root / f"{name}.log"
         self.logs.append(log)
         with open(log, "w") as fh:
             proc = subprocess.Popen([str(BIN / "dask"), *argv], cwd=cwd, stdout=fh, stderr=subprocess.STDOUT,
-                                    env=_env())
+                                    env=_env() | (env or {}))
         self.procs.append(proc)
         return proc
 
@@ -76,7 +78,7 @@ class DaskCluster:
 
         port = self.address.rsplit(":", 1)[1]
         self._spawn("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard",
-                                        "--dashboard-address", "127.0.0.1:0"], self.root)
+                                        "--dashboard-address", "127.0.0.1:0"], self.root, self.scheduler_env)
         cwd = self.root / "workers"  # not the client's folder: build/... does not exist here
         cwd.mkdir()
         for i in range(n):
@@ -86,7 +88,8 @@ class DaskCluster:
                                        "127.0.0.1", "--worker-port", str(_free_port()), "--no-dashboard",
                                        "--local-directory", str(local), "--name", f"w{i}"], cwd)
         self.client = Client(self.address, timeout=60)
-        self.client.wait_for_workers(n, timeout=120)
+        if n:
+            self.client.wait_for_workers(n, timeout=120)
 
     @property
     def workers(self) -> List[subprocess.Popen]:
@@ -123,10 +126,16 @@ def cluster(tmp_path_factory):
 
 @pytest.fixture
 def own_cluster(tmp_path):
-    """A cluster for one test (which may kill its workers)."""
-    c = DaskCluster(tmp_path / "dask")
-    yield c
-    c.close()
+    """``own_cluster(n=2, scheduler_env=None)``: a cluster for one test (which may kill its workers)."""
+    made: List[DaskCluster] = []
+
+    def make(n: int = 2, scheduler_env: Optional[Dict[str, str]] = None) -> DaskCluster:
+        made.append(DaskCluster(tmp_path / f"dask{len(made)}", n, scheduler_env))
+        return made[-1]
+
+    yield make
+    for c in made:
+        c.close()
 
 
 @pytest.fixture
@@ -202,37 +211,79 @@ def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(clus
     assert "variant_native_controller.ssp" in names, names
 
 
-def test_a_worker_killed_mid_run_costs_nothing_but_time(own_cluster, client_dir, default_system):
-    """SIGKILL a worker while it runs a point: Dask runs that point again on the other worker; the command
-    succeeds with the numbers of a run in one process."""
-    w = [1.0, 1.25, 1.6, 2.0]
+def _run_and_kill_a_worker(cluster: DaskCluster, client_dir: Path, w: List[float]) -> subprocess.CompletedProcess:
+    """``frf`` at ``w`` on ``cluster``; SIGKILL the first worker that starts a point, while it runs it."""
     run = subprocess.Popen([str(BIN / "stewart-cosim"), "frf", "--in", IN, "--out", OUT, "--json", "remote.json",
-                            "--w", ",".join(map(str, w)), "--scheduler", own_cluster.address],
+                            "--w", ",".join(map(str, w)), "--scheduler", cluster.address],
                            cwd=client_dir, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
     try:
+        names = {a: int(info["name"][1:]) for a, info in cluster.client.scheduler_info()["workers"].items()}
         victim = None
         deadline = time.monotonic() + 120
         while victim is None and time.monotonic() < deadline and run.poll() is None:
-            victim = next((i for i in range(2) if own_cluster.cached(i)), None)  # it has started a point
+            busy = cluster.client.run(lambda dask_worker: [str(t.key) for t in dask_worker.state.executing])
+            victim = next((names[a] for a, keys in sorted(busy.items()) if keys), None)
             time.sleep(0.05)
-        assert victim is not None, "no worker started a point\n" + own_cluster.log_tail()
+        assert victim is not None, "no worker started a point\n" + cluster.log_tail()
         time.sleep(0.3)  # inside the point (each takes more than a second)
         assert run.poll() is None
-        own_cluster.workers[victim].send_signal(signal.SIGKILL)
-        own_cluster.workers[victim].wait(timeout=10)
-        out, err = run.communicate(timeout=300)
+        cluster.workers[victim].send_signal(signal.SIGKILL)
+        cluster.workers[victim].wait(timeout=10)
+        run.communicate(timeout=300)
     finally:
         if run.poll() is None:
             run.kill()
-            run.communicate()
-    assert run.returncode == 0, err + own_cluster.log_tail()
-    _clean(err)
+    out, err = run.communicate()
+    return subprocess.CompletedProcess(run.args, run.returncode, out, err)
+
+
+def test_a_worker_killed_mid_run_costs_nothing_but_time(own_cluster, client_dir, default_system):
+    """SIGKILL a worker while it runs a point: Dask runs that point again on the other worker; the command
+    succeeds with the numbers of a run in one process."""
+    cluster = own_cluster()
+    w = [1.0, 1.25, 1.6, 2.0]
+    done = _run_and_kill_a_worker(cluster, client_dir, w)
+    assert done.returncode == 0, done.stderr + cluster.log_tail()
+    _clean(done.stderr)
     reference = stepped_sine(default_system.ssp, IN, OUT, w)
     got = json.loads((client_dir / "remote.json").read_text())["points"]
     assert [complex(*p["H"]) for p in got] == list(reference.H)
     assert [p["steps"] for p in got] == [p.steps for p in reference.points]
-    scheduler_log = own_cluster.logs[0].read_text()
-    assert "Remove worker" in scheduler_log, scheduler_log[-2000:]
+    assert "Remove worker" in cluster.logs[0].read_text()
+
+
+def test_points_lost_with_their_worker_are_named(own_cluster, client_dir):
+    """A scheduler that gives up on a point at its worker's first death (allowed-failures 0): the command
+    finishes the others and names exactly the points the killed worker held, with exit code 10."""
+    cluster = own_cluster(scheduler_env={"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"})
+    w = [1.0, 1.25, 1.6, 2.0]
+    done = _run_and_kill_a_worker(cluster, client_dir, w)
+    assert done.returncode == 10, done.stderr + cluster.log_tail()
+    assert "Traceback" not in done.stderr
+    error = done.stderr[done.stderr.index("error:"):]
+    assert len(error.strip().splitlines()) <= 3, error
+    # the scheduler's own record of the points it gave up on (those the killed worker held)
+    failed = re.findall(rf"Task {TASK_PREFIX}-\w+-(\d+) marked as failed", cluster.logs[0].read_text())
+    lost = sorted({w[int(i)] for i in failed})
+    assert lost, cluster.log_tail()
+    assert f"{len(lost)} of {len(w)} points did not finish on the Dask cluster at {cluster.address}" in error
+    named = [x for x in w if f"w = {x:g} rad/s" in error]
+    assert named == lost, (named, lost, error)
+    assert not (client_dir / "remote.json").exists()
+
+
+def test_a_scheduler_without_workers_is_reported(own_cluster, monkeypatch, default_system):
+    import cosim.cluster
+    from cosim.cluster import ClusterError
+
+    cluster = own_cluster(n=0)
+    monkeypatch.setattr(cosim.cluster, "NO_WORKERS_TIMEOUT", 1.0)
+    t0 = time.monotonic()
+    with pytest.raises(ClusterError) as e:
+        stepped_sine(default_system.ssp, IN, OUT, [60.0], cluster=cluster.address)
+    assert time.monotonic() - t0 < 15
+    assert f"the Dask scheduler at {cluster.address} has no workers" in str(e.value)
+    assert f"dask worker {cluster.address}" in str(e.value)
 
 
 def test_an_unreachable_scheduler_is_one_paragraph_naming_the_address(client_dir):
