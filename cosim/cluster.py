@@ -446,13 +446,12 @@ def _gather(client, address: str, fn, items: list, shipped: Optional[ShippedSSP]
                 out[i] = f.result()
             elif f.status == "error" and not _is_cluster_failure(f.exception()):
                 errors[i] = f.exception()
-            else:  # the scheduler gave up on it (KilledWorker), or cancelled it (lost connection)
-                try:
-                    f.result(timeout=0)
-                    reason = f.status
-                except Exception as e:
-                    reason = f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}"
-                lost[i] = reason
+            elif f.status == "error":  # KilledWorker: its workers died while running it
+                lost[i] = f"their workers died while running them ({type(f.exception()).__name__})"
+            elif client.status != "running":
+                lost[i] = "the connection to the scheduler was lost (it stopped, or the network failed)"
+            else:
+                lost[i] = "the scheduler cancelled them"
             bar.update(1)
         if pending and not done:
             idle_since = _check_workers(client, address, idle_since, [label(items[index[f.key]]) for f in pending])
@@ -465,10 +464,9 @@ def _gather(client, address: str, fn, items: list, shipped: Optional[ShippedSSP]
         names = [label(items[i]) for i in sorted(lost)]
         reasons = "; ".join(sorted(set(lost.values())))
         raise ClusterError(f"{len(lost)} of {len(items)} points did not finish on the Dask cluster at {address}: "
-                           + "; ".join(names) + f" ({reasons[:300]}). Their workers died or the scheduler gave up "
-                           "on them (Dask runs a point again when its worker dies, up to "
-                           "distributed.scheduler.allowed-failures times); check the workers' logs and run again",
-                           address=address, failed=names)
+                           + "; ".join(names) + f": {reasons[:300]}. Dask runs a point again when its worker "
+                           "dies, up to distributed.scheduler.allowed-failures times; check the scheduler's and "
+                           "the workers' logs, and run again", address=address, failed=names)
     return out
 
 

@@ -16,7 +16,9 @@ def _cluster_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--workers", type=int, metavar="N",
                    help="Dask LocalCluster with N process workers (default: one per core)")
-    g.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, e.g. tcp://host:8786")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a running Dask scheduler, e.g. tcp://host:8786; the system is sent to its workers, which "
+                        "need stewart-cosim (this version) and this platform (see README.md, 'On a cluster')")
     g.add_argument("--serial", action="store_true", help="run everything in this process")
 
 

@@ -272,6 +272,35 @@ def test_points_lost_with_their_worker_are_named(own_cluster, client_dir):
     assert not (client_dir / "remote.json").exists()
 
 
+@pytest.mark.slow
+def test_a_scheduler_that_dies_mid_run_is_one_message(own_cluster, client_dir):
+    """SIGKILL the scheduler while points run: after Dask's reconnection timeout, exit code 10 naming every
+    unfinished point and the lost connection."""
+    cluster = own_cluster()
+    run = subprocess.Popen([str(BIN / "stewart-cosim"), "frf", "--in", IN, "--out", OUT, "--w", "0.5,0.6",
+                            "--scheduler", cluster.address], cwd=client_dir, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True, env=_env())
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and run.poll() is None:
+            busy = cluster.client.run(lambda dask_worker: [str(t.key) for t in dask_worker.state.executing])
+            if any(busy.values()):
+                break
+            time.sleep(0.05)
+        cluster.client.close()
+        cluster.client = None
+        cluster.procs[0].send_signal(signal.SIGKILL)
+        out, err = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.communicate()
+    assert run.returncode == 10, err
+    assert "Traceback" not in err
+    assert (f"2 of 2 points did not finish on the Dask cluster at {cluster.address}: w = 0.5 rad/s; w = 0.6 rad/s: "
+            "the connection to the scheduler was lost") in err, err
+
+
 def test_a_scheduler_without_workers_is_reported(own_cluster, monkeypatch, default_system):
     import cosim.cluster
     from cosim.cluster import ClusterError
