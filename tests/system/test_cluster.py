@@ -106,15 +106,17 @@ class DaskCluster:
     def close(self) -> None:
         if self.client is not None:
             self.client.close()
-        for p in reversed(self.procs):
-            if p.poll() is None:
-                p.terminate()
-        for p in reversed(self.procs):
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        # the workers first, then the scheduler: a worker whose scheduler is gone waits for it while it closes
+        for group in (self.procs[1:], self.procs[:1]):
+            for p in group:
+                if p.poll() is None:
+                    p.terminate()
+            for p in group:
+                try:
+                    p.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 @pytest.fixture(scope="module")
@@ -191,7 +193,7 @@ def test_default_relative_path_runs_on_workers_elsewhere_and_equals_a_local_run(
 def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(cluster, client_dir):
     """A variant ``.ssd`` in a folder that holds its FMUs (the Python plant with our FMI binary, the native
     controller): packed on the client, cached on the workers under the packed archive's hash, and equal to
-    the local run."""
+    the local run. (The address without ``tcp://``, as a user may type it.)"""
     from cosim.system import SSP_SOURCE, runnable_ssp
 
     packed = runnable_ssp(SSP_SOURCE / "native_controller.ssd", client_dir / "build")  # builds LADRCNative
@@ -201,7 +203,8 @@ def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(clus
         assert {"resources/StewartPlatform.fmu", "resources/LADRCNative.fmu"} <= set(z.namelist())
     (variant / "SystemStructure.ssd").rename(variant / "native_controller.ssd")
     ssd = "variant/native_controller.ssd"  # relative, and not an archive: the workers cannot open it
-    remote = _frf(client_dir, "remote.json", ssd, "--w", "60.6,300", "--scheduler", cluster.address)
+    address = cluster.address.replace("tcp://", "")  # host:port means tcp
+    remote = _frf(client_dir, "remote.json", ssd, "--w", "60.6,300", "--scheduler", address)
     assert remote.returncode == 0, remote.stderr + cluster.log_tail()
     _clean(remote.stderr)
     local = _frf(client_dir, "local.json", ssd, "--w", "60.6,300", "--serial")
@@ -315,6 +318,33 @@ def test_a_scheduler_without_workers_is_reported(own_cluster, monkeypatch, defau
     assert f"dask worker {cluster.address}" in str(e.value)
 
 
+@pytest.mark.slow
+def test_a_cluster_that_loses_all_its_workers_is_reported(own_cluster, monkeypatch, default_system):
+    """The only worker dies while it runs a point: the points wait for a worker; after NO_WORKERS_TIMEOUT the
+    run stops, naming them."""
+    import threading
+
+    import cosim.cluster
+    from cosim.cluster import ClusterError
+
+    cluster = own_cluster(n=1)
+    monkeypatch.setattr(cosim.cluster, "NO_WORKERS_TIMEOUT", 2.0)
+
+    def kill_when_busy():
+        while not any(cluster.client.run(lambda dask_worker: [str(t.key) for t in dask_worker.state.executing])
+                      .values()):
+            time.sleep(0.05)
+        cluster.workers[0].send_signal(signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_when_busy, daemon=True)
+    killer.start()
+    with pytest.raises(ClusterError) as e:
+        stepped_sine(default_system.ssp, IN, OUT, [0.5, 0.6], cluster=cluster.address)
+    killer.join(timeout=5)
+    assert f"the Dask cluster at {cluster.address} has had no workers for 2 s; 2 points did not run: " \
+           "w = 0.5 rad/s; w = 0.6 rad/s" in str(e.value)
+
+
 def test_an_unreachable_scheduler_is_one_paragraph_naming_the_address(client_dir):
     address = f"tcp://127.0.0.1:{_free_port()}"  # nothing listens there
     t0 = time.monotonic()
@@ -327,13 +357,6 @@ def test_an_unreachable_scheduler_is_one_paragraph_naming_the_address(client_dir
     assert len(error.strip().splitlines()) <= 3, error
     assert f"cannot reach the Dask scheduler at {address}" in error
     assert "dask scheduler" in error and "--serial" in error
-
-
-def test_a_scheduler_address_without_scheme_means_tcp(cluster, client_dir):
-    done = _cli(client_dir, "frf", "--in", IN, "--out", OUT, "--w", "300", "--scheduler",
-                cluster.address.replace("tcp://", ""))
-    assert done.returncode == 0, done.stderr
-    _clean(done.stderr)
 
 
 def test_an_fmu_without_a_binary_for_the_workers_platform_is_named(default_system):
