@@ -72,9 +72,10 @@ CACHE_FOLDER = "stewart-cosim-ssp"
 #: the Dask keys of the points: ``cosim-point-<run>-<index of the item>``
 TASK_PREFIX = "cosim-point"
 
-_HOW_TO_START = ("start one with `dask scheduler` and its workers with `dask worker ADDRESS --nthreads 1` "
-                 "(each in an environment with stewart-cosim installed), check the address and port, or leave "
-                 "out --scheduler to run on the cores of this machine (--serial: in this process)")
+def _how_to_start(address: str) -> str:
+    return (f"start one with `dask scheduler` and its workers with `dask worker {address} --nthreads 1` (each in "
+            "an environment with stewart-cosim installed), check the address and port, or leave out --scheduler "
+            "to run on the cores of this machine (--serial: in this process)")
 
 
 class ClusterError(CosimError):
@@ -121,9 +122,12 @@ def connect(cluster) -> Tuple[Any, Callable[[], None]]:
         try:
             client = Client(cluster, timeout=CONNECT_TIMEOUT)
         except Exception as e:  # OSError (refused, timed out), ValueError (scheme), garbage from a non-Dask port
-            reason = str(e).strip() or type(e).__name__
-            raise ClusterError(f"cannot reach the Dask scheduler at {cluster} ({type(e).__name__}: {reason}); "
-                               f"{_HOW_TO_START}", address=cluster) from None
+            if isinstance(e, (OSError, ValueError)):
+                reason = f"{type(e).__name__}: {str(e).strip()}"
+            else:
+                reason = f"the port did not answer as a Dask scheduler does: {type(e).__name__}"
+            raise ClusterError(f"cannot reach the Dask scheduler at {cluster} ({reason}); {_how_to_start(cluster)}",
+                               address=cluster) from None
         return client, client.close
     n = (os.cpu_count() or 1) if cluster == "local" else int(cluster)
     # one BLAS thread per worker: the workers are the parallelism (OpenBLAS threads inside
