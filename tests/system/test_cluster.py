@@ -372,12 +372,13 @@ def test_an_fmu_without_a_binary_for_the_workers_platform_is_named(default_syste
 
 @pytest.mark.slow
 def test_reproduce_on_a_scheduler_equals_a_local_run(cluster, client_dir):
-    """``reproduce --points 5`` with the default relative SSP: results.json equal, timings and provenance aside."""
+    """``reproduce --points 5`` with the default relative SSP on the scheduler and in one process: results.json
+    equal, timings and provenance aside."""
     remote = _cli(client_dir, "reproduce", "--points", "5", "--out", "remote", "--scheduler", cluster.address,
                   timeout=1200)
     assert remote.returncode == 0, remote.stderr + cluster.log_tail()
     _clean(remote.stderr)
-    local = _cli(client_dir, "reproduce", "--points", "5", "--out", "local", "--workers", "2", timeout=1200)
+    local = _cli(client_dir, "reproduce", "--points", "5", "--out", "local", "--serial", timeout=1200)
     assert local.returncode == 0, local.stderr
 
     def numbers(folder):
