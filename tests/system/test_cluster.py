@@ -210,8 +210,11 @@ def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(clus
     local = _frf(client_dir, "local.json", ssd, "--w", "60.6,300", "--serial")
     assert local.returncode == 0, local.stderr
     assert _points(client_dir / "remote.json") == _points(client_dir / "local.json")
-    names = {p.name for p in cluster.cached(0) + cluster.cached(1)}
-    assert "variant_native_controller.ssp" in names, names
+    cached = [p for p in cluster.cached(0) + cluster.cached(1) if p.name == "variant_native_controller.ssp"]
+    assert cached, cluster.cached(0) + cluster.cached(1)
+    with zipfile.ZipFile(cached[0]) as z:  # the plant carries our FMI binary (its sources ship with it)
+        with z.open("resources/StewartPlatform.fmu") as raw, zipfile.ZipFile(raw) as plant:
+            assert {"binaries/linux64/StewartPlatform.so", "sources/pyfmu_fmi2.c"} <= set(plant.namelist())
 
 
 def _run_and_kill_a_worker(cluster: DaskCluster, client_dir: Path, w: List[float]) -> subprocess.CompletedProcess:
@@ -238,6 +241,48 @@ def _run_and_kill_a_worker(cluster: DaskCluster, client_dir: Path, w: List[float
             run.kill()
     out, err = run.communicate()
     return subprocess.CompletedProcess(run.args, run.returncode, out, err)
+
+
+def _with_foreign_python(archive: Path, out: Path) -> Path:
+    """``archive`` with every Python FMU's ``resources/pyfmu.cfg`` naming a Python that does not exist here."""
+    def retarget(fmu: bytes) -> bytes:
+        import io
+
+        src, buf = zipfile.ZipFile(io.BytesIO(fmu)), io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as dst:
+            for info in src.infolist():
+                data = src.read(info)
+                if info.filename == "resources/pyfmu.cfg":
+                    data = re.sub(rb"(?m)^python\.executable = .*$", b"python.executable = /opt/elsewhere/bin/python3.9",
+                                  data)
+                    data = re.sub(rb"(?m)^python\.libpython = .*$", b"python.libpython = /opt/elsewhere/lib/"
+                                  b"libpython3.9.so.1.0", data)
+                    data = re.sub(rb"(?m)^python\.version = .*$", b"python.version = 3.9", data)
+                    assert b"/opt/elsewhere" in data
+                dst.writestr(info, data)
+        return buf.getvalue()
+
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename.endswith(".fmu") and b"resources/pyfmu.cfg" in data:
+                data = retarget(data)
+            dst.writestr(info, data)
+    return out
+
+
+def test_the_python_recorded_in_the_fmus_is_not_needed_on_a_worker(cluster, client_dir):
+    """The Python FMUs record the Python that built them (``resources/pyfmu.cfg``) for hosts without Python; a
+    worker runs them in its own interpreter, so FMUs that name a Python absent from the worker give the same
+    numbers. (What must match on a worker is its platform and stewart-cosim; see cosim/cluster.py.)"""
+    foreign = _with_foreign_python(client_dir / "build" / "StewartIsolation.ssp", client_dir / "foreign.ssp")
+    remote = _frf(client_dir, "remote.json", "foreign.ssp", "--w", "60.6", "--scheduler", cluster.address)
+    assert remote.returncode == 0, remote.stderr + cluster.log_tail()
+    local = _frf(client_dir, "local.json", "--w", "60.6", "--serial")
+    assert local.returncode == 0, local.stderr
+    assert _points(client_dir / "remote.json") == _points(client_dir / "local.json")
+    sha = hashlib.sha256(foreign.read_bytes()).hexdigest()
+    assert any(p.parent.name == sha for p in cluster.cached(0) + cluster.cached(1))
 
 
 def test_a_worker_killed_mid_run_costs_nothing_but_time(own_cluster, client_dir, default_system):
