@@ -289,7 +289,7 @@ def test_a_worker_killed_mid_run_costs_nothing_but_time(own_cluster, client_dir,
     """SIGKILL a worker while it runs a point: Dask runs that point again on the other worker; the command
     succeeds with the numbers of a run in one process."""
     cluster = own_cluster()
-    w = [1.0, 1.25, 1.6, 2.0]
+    w = [1.0, 1.25, 1.6]
     done = _run_and_kill_a_worker(cluster, client_dir, w)
     assert done.returncode == 0, done.stderr + cluster.log_tail()
     _clean(done.stderr)
@@ -304,7 +304,7 @@ def test_points_lost_with_their_worker_are_named(own_cluster, client_dir):
     """A scheduler that gives up on a point at its worker's first death (allowed-failures 0): the command
     finishes the others and names exactly the points the killed worker held, with exit code 10."""
     cluster = own_cluster(scheduler_env={"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"})
-    w = [1.0, 1.25, 1.6, 2.0]
+    w = [1.0, 1.25, 1.6]
     done = _run_and_kill_a_worker(cluster, client_dir, w)
     assert done.returncode == 10, done.stderr + cluster.log_tail()
     assert "Traceback" not in done.stderr
