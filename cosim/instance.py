@@ -115,6 +115,9 @@ class FMUInstance:
         Folder the FMU was extracted to (shared by instances of the same FMU).
     log_capacity : int, optional
         Number of log lines kept (oldest dropped first).
+    out_of_process : bool, optional
+        The binary in ``unzipdir`` is the proxy of :mod:`cosim.proxy` (the FMU runs in
+        a child process): freeing it is always safe, also after fmi2Fatal.
 
     Attributes
     ----------
@@ -129,8 +132,10 @@ class FMUInstance:
         The raw ctypes FMI functions (``functions["fmi2DoStep"]`` ...).
     """
 
-    def __init__(self, name: str, model_description, unzipdir: str, log_capacity: int = 500):
+    def __init__(self, name: str, model_description, unzipdir: str, log_capacity: int = 500,
+                 out_of_process: bool = False):
         self.name = name
+        self.out_of_process = out_of_process
         self.model_description = model_description
         self.unzipdir = str(unzipdir)
         self.variables = {v.name: v for v in model_description.modelVariables}
@@ -288,7 +293,7 @@ class FMUInstance:
         """
         if self.state in (None, FREED, ABANDONED):
             return
-        if self.state == FATAL:
+        if self.state == FATAL and not self.out_of_process:  # the proxy frees in its own process
             tool = self.model_description.generationTool or ""
             if tool.startswith(NO_FREE_AFTER_FATAL):
                 self._logger.warning(

@@ -170,6 +170,13 @@ class Simulation:
         Show a tqdm progress bar on long runs.
     log_capacity : int, optional
         Log lines kept per FMU for error messages.
+    out_of_process : sequence of str or dict, optional
+        Components whose FMU runs in a child process of its own (:mod:`cosim.proxy`),
+        as names, or ``{name: timeout}`` with the seconds to wait for any answer
+        (default 60). A crash or ``exit()`` of such an FMU, or no answer in time,
+        ends the run with :class:`~cosim.errors.FMICallError` (fmi2Fatal) naming the
+        component and the time, instead of ending the master's process. Needs a C
+        compiler (the proxy is compiled on first use into ``build/.proxy``).
 
     Attributes
     ----------
@@ -202,7 +209,8 @@ class Simulation:
                  parameter_set=None, start_values: Optional[Mapping[str, Any]] = None,
                  output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
                  record: bool = True, decimation: int = 1, strict: bool = False,
-                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500):
+                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
+                 out_of_process=None):
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
@@ -232,6 +240,7 @@ class Simulation:
         self._finalizer = weakref.finalize(self, _remove_workdir, self._workdir)
         try:
             self._setup(order, settings, parameter_set, start_values)
+            self._setup_out_of_process(out_of_process)
         except BaseException:
             self._finalizer()
             raise
@@ -296,6 +305,20 @@ class Simulation:
         else:
             self.order = stepping_order(self.component_names, self.links)
         self.init_order = dataflow_order(self.component_names, self.links)
+
+    def _setup_out_of_process(self, spec) -> None:
+        """Folders that load the named components through the proxy (:mod:`cosim.proxy`)."""
+        from .proxy import normalize_out_of_process, prepare_out_of_process
+
+        timeouts = normalize_out_of_process(spec, self.component_names)
+        self.out_of_process = list(timeouts)
+        self._instance_dirs = {}
+        for comp in self.structure.system.components:
+            if comp.name in timeouts:
+                md = self.model_descriptions[comp.name]
+                self._instance_dirs[comp.name] = str(prepare_out_of_process(
+                    comp.name, self._unzipdirs[comp.source], md.coSimulation.modelIdentifier,
+                    Path(self._workdir, "proxy", comp.name), timeout=timeouts[comp.name]))
 
     def _resolve_values(self, sets) -> None:
         assignments = (binding_assignments(self.structure)
@@ -583,7 +606,8 @@ class Simulation:
         try:
             if not reuse:
                 self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
-                                               self._unzipdirs[c.source], self._log_capacity)
+                                               self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
+                                               self._log_capacity, out_of_process=c.name in self._instance_dirs)
                                    for c in self.structure.system.components]
                 self._build_layout()
                 for inst in self._instances:

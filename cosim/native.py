@@ -21,7 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import List, Optional, Sequence
 
-__all__ = ["Compiler", "CompilerNotFound", "CompileError", "find_compiler", "compile_shared", "fmi_headers"]
+__all__ = ["Compiler", "CompilerNotFound", "CompileError", "find_compiler", "compile_shared", "compile_executable",
+           "fmi_headers"]
 
 
 class CompilerNotFound(RuntimeError):
@@ -115,9 +116,30 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
     Path
         The library (its name changes with any change of source, flag or compiler).
     """
-    cc = compiler or find_compiler()
     flags = ["-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags(),
              *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
+    ext = ".dylib" if sys.platform == "darwin" else ".so"
+    return _compile(sources, out_dir, stem, ext, flags, include_dirs, libraries, compiler)
+
+
+def compile_executable(sources: Sequence[Path], out_dir: Path | str, stem: str, include_dirs: Sequence[Path] = (),
+                       libraries: Sequence[str] = (), compiler: Optional[Compiler] = None,
+                       defines: Optional[dict] = None) -> Path:
+    """Compile C ``sources`` into a program ``out_dir/<stem>-<hash>`` (cached).
+
+    The parameters and the caching are those of :func:`compile_shared`.
+
+    Returns
+    -------
+    Path
+        The executable (its name changes with any change of source, flag or compiler).
+    """
+    flags = ["-O2", "-std=c99", "-Wall", "-Wextra", *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
+    return _compile(sources, out_dir, stem, "", flags, include_dirs, libraries, compiler)
+
+
+def _compile(sources, out_dir, stem, ext, flags, include_dirs, libraries, compiler) -> Path:
+    cc = compiler or find_compiler()
     h = hashlib.sha256()
     for part in (cc.name, cc.version, " ".join(flags), " ".join(libraries)):
         h.update(part.encode() + b"\0")
@@ -126,13 +148,12 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
     for d in include_dirs:
         for f in sorted(Path(d).glob("*.h")):
             h.update(f.read_bytes())
-    ext = ".dylib" if sys.platform == "darwin" else ".so"
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    lib = out_dir / f"{stem}-{h.hexdigest()[:16]}{ext}"
-    if lib.exists():
-        return lib
-    tmp = lib.with_suffix(f".tmp{os.getpid()}{ext}")
+    out = out_dir / f"{stem}-{h.hexdigest()[:16]}{ext}"
+    if out.exists():
+        return out
+    tmp = out_dir / f"{out.name}.tmp{os.getpid()}{ext}"
     cmd = [*cc.command, *flags, *[f"-I{d}" for d in include_dirs], *map(str, sources), "-o", str(tmp),
            *[f"-l{x}" for x in libraries]]
     proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -140,5 +161,5 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
         tmp.unlink(missing_ok=True)
         raise CompileError(f"compiling {', '.join(Path(s).name for s in sources)} failed:\n  {shlex.join(cmd)}\n"
                            f"{(proc.stderr or proc.stdout).strip()[-4000:]}")
-    os.replace(tmp, lib)
-    return lib
+    os.replace(tmp, out)
+    return out
