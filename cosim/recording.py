@@ -19,6 +19,16 @@ Three recorders are provided:
 All take ``variables`` (default: every output of every component) and
 ``decimation`` (record every n-th communication point, counted from the start
 time; the start row is always recorded).
+
+The two streaming recorders buffer ``chunk_rows`` rows and write them at once,
+and flush at the end of every run of steps and when the simulation ends, also by
+an error. A crash of the process itself (an FMU run in process that segfaults or
+calls ``exit()``) loses what is still buffered: with ``durable=True`` every row is
+handed to the operating system as soon as its step is complete (CSV: one write per
+row; HDF5: the dataset grown and the file flushed per row), so the file holds
+every row up to the last completed step whatever happens to the process. No
+``fsync``: the rows survive the process, not a power cut. The cost per row is in
+``benchmarks/README.md``; the default stays buffered.
 """
 from __future__ import annotations
 
@@ -247,10 +257,11 @@ class MemoryRecorder(_TableObserver):
 class _StreamingRecorder(_TableObserver):
     """Buffer rows in a preallocated chunk and hand full chunks to :meth:`_write`."""
 
-    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096):
+    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, durable=False):
         super().__init__(variables, decimation)
         self.path = Path(path)
         self.chunk_rows = max(int(chunk_rows), 1)
+        self.durable = bool(durable)
         self._buf = np.zeros((0, 0))
         self._n = 0
         self.rows_written = 0
@@ -271,10 +282,12 @@ class _StreamingRecorder(_TableObserver):
         row[0] = time
         bus.take(self._idx, out=row[1:], mode="clip")
         self._n += 1
-        if self._n == self.chunk_rows:
+        if self._n == self.chunk_rows or self.durable:
             self._write(self._buf[:self._n])
             self.rows_written += self._n
             self._n = 0
+            if self.durable:
+                self._flush_file()
 
     def simulation_initialized(self, step_index, time, bus) -> None:
         self._push(time, bus)
@@ -334,10 +347,14 @@ class CSVRecorder(_StreamingRecorder):
         Rows per write.
     delimiter : str, optional
         Field separator (default ``","``).
+    durable : bool, optional
+        Write every row through to the operating system when its step completes, so
+        that a crash of the process keeps every completed row (see the module's
+        notes; default False: rows are written ``chunk_rows`` at a time).
     """
 
-    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, delimiter=","):
-        super().__init__(path, variables, decimation, chunk_rows)
+    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, delimiter=",", durable=False):
+        super().__init__(path, variables, decimation, chunk_rows, durable)
         self.delimiter = delimiter
         self._file: Optional[io.TextIOBase] = None
 
@@ -345,6 +362,8 @@ class CSVRecorder(_StreamingRecorder):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._file = open(self.path, "w", newline="", encoding="utf-8")
         csv.writer(self._file, delimiter=self.delimiter, lineterminator="\n").writerow(["time"] + self.names)
+        if self.durable:
+            self._file.flush()
         self._int_cols = [j + 1 for j, n in enumerate(self.names) if self.layout.type_of(n) != "Real"]
 
     def _write(self, block: np.ndarray) -> None:
@@ -385,14 +404,18 @@ class HDF5Recorder(_StreamingRecorder):
         Dataset name (default ``"results"``).
     compression : str or None, optional
         h5py compression filter, e.g. ``"gzip"``.
+    durable : bool, optional
+        Grow the dataset and flush the file after every row, so that a crash of the
+        process leaves a readable file with every completed row (default False).
     """
 
-    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, dataset="results", compression=None):
+    def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, dataset="results", compression=None,
+                 durable=False):
         try:
             import h5py  # noqa: F401
         except ImportError as e:  # pragma: no cover
             raise ImportError("HDF5Recorder needs h5py: pip install h5py (or stewart-cosim[hdf5])") from e
-        super().__init__(path, variables, decimation, chunk_rows)
+        super().__init__(path, variables, decimation, chunk_rows, durable)
         self.dataset_name = dataset
         self.compression = compression
         self._h5 = None
@@ -407,6 +430,8 @@ class HDF5Recorder(_StreamingRecorder):
                                            chunks=(self.chunk_rows,), compression=self.compression)
         self._ds.attrs["units"] = ["s"] + [self.layout.units[self.layout.index(n)] or "" for n in self.names]
         self._rec = np.zeros(self.chunk_rows, dtype=self.dtype)
+        if self.durable:
+            self._h5.flush()
 
     def _write(self, block: np.ndarray) -> None:
         m = block.shape[0]
