@@ -389,6 +389,14 @@ def _add_run(sub) -> argparse.ArgumentParser:
     p.add_argument("--hdf5", metavar="FILE", help="also stream the results to an HDF5 file (needs h5py)")
     p.add_argument("--plot", metavar="PNG",
                    help="plot the --output variables (default: the first six outputs) into an image file")
+    p.add_argument("--out-of-process", action="append", default=[], metavar="COMP",
+                   help="run component COMP's FMU in a child process of its own, so that its crash or exit() "
+                        "ends the run with an error naming COMP and the time, the files complete up to the "
+                        "last step; repeatable (needs a C compiler; see cosim/proxy.py)")
+    p.add_argument("--durable", action="store_true",
+                   help="hand every row of the CSV/HDF5 files to the OS as soon as its step completes, so a "
+                        "crash of this process keeps every completed row (free for CSV; costly for HDF5, "
+                        "see benchmarks/README.md)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: on for runs longer than ~2 s when stderr is a terminal)")
     p.add_argument("--strict", action="store_true",
@@ -415,10 +423,10 @@ def _cmd_run(args) -> int:
     outputs = args.output or None
     recorders = []
     if csv_path is not None:
-        recorders.append(CSVRecorder(csv_path, outputs, args.decimation))
+        recorders.append(CSVRecorder(csv_path, outputs, args.decimation, durable=args.durable))
     if args.hdf5:
         try:
-            recorders.append(HDF5Recorder(args.hdf5, outputs, args.decimation))
+            recorders.append(HDF5Recorder(args.hdf5, outputs, args.decimation, durable=args.durable))
         except ImportError as e:
             raise CosimError(f"--hdf5 needs h5py: {e}; install it with `pip install h5py` "
                              "(or `pip install stewart-cosim[hdf5]`), or use --csv") from None
@@ -428,7 +436,7 @@ def _cmd_run(args) -> int:
     sim = Simulation(runnable.path, ssd_name=runnable.ssd_name, step_size=args.step, scheme=args.scheme,
                      stop_time=args.stop_time, parameter_set=args.parameter_set or None,
                      start_values=start_values, output=outputs, recorders=recorders, record=False,
-                     strict=args.strict)
+                     strict=args.strict, out_of_process=args.out_of_process or None)
     stop = args.stop_time if args.stop_time is not None else (sim.stop_time if sim.stop_time is not None else 1.0)
     comps = ", ".join(f"{c.name} ({Path(c.source).name})" for c in sim.structure.system.components)
     _say(f"system      {_rel(runnable.path)}{'  [' + runnable.ssd_name + ']' if runnable.ssd_name else ''}: "

@@ -981,7 +981,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
                  start_values: Optional[Mapping[str, Any]] = None, output: Optional[Sequence[str]] = None,
                  start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
                  order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
-                 ssd_name: Optional[str] = None) -> np.ndarray:
+                 ssd_name: Optional[str] = None, out_of_process=None) -> np.ndarray:
     """Simulate an SSP system and return the results (FMPy-style).
 
     Parameters
@@ -1014,6 +1014,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
         Show a progress bar.
     ssd_name : str, optional
         A non-default SSD of the package.
+    out_of_process : sequence of str or dict, optional
+        Components to run in child processes of their own (see :class:`Simulation`).
 
     Returns
     -------
@@ -1042,7 +1044,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
                      stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
                      recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
-                     progress=progress)
+                     progress=progress, out_of_process=out_of_process)
     try:
         return sim.run()
     finally:

@@ -38,7 +38,7 @@ from typing import Mapping, Optional, Sequence, Union
 from .errors import CosimError
 from .tree import TREE_ROOT
 
-__all__ = ["ProxyBinaries", "build_proxy", "prepare_out_of_process", "normalize_out_of_process",
+__all__ = ["OutOfProcessError", "ProxyBinaries", "build_proxy", "prepare_out_of_process", "normalize_out_of_process",
            "PROXY_SOURCES", "DEFAULT_TIMEOUT", "CONF_NAME"]
 
 PROXY_SOURCES = TREE_ROOT / "fmus" / "proxy"
@@ -47,6 +47,10 @@ DEFAULT_TIMEOUT = 60.0
 #: the configuration file the shim reads beside itself
 CONF_NAME = "cosim_proxy.conf"
 _DEFAULT_CACHE = Path("build") / ".proxy"
+
+
+class OutOfProcessError(CosimError, ValueError):
+    """``out_of_process`` names no component of the system, or gives a bad timeout."""
 
 
 @dataclass(frozen=True)
@@ -94,8 +98,9 @@ def normalize_out_of_process(spec, components: Sequence[str]) -> dict:
 
     Raises
     ------
-    ValueError
-        For a name that is not a component (with the close matches) or a bad timeout.
+    OutOfProcessError
+        (a ValueError) For a name that is not a component (with the close matches) or a
+        bad timeout.
     """
     from .coupling import close_matches
 
@@ -108,12 +113,15 @@ def normalize_out_of_process(spec, components: Sequence[str]) -> dict:
     for name, timeout in items:
         if name not in components:
             hint = close_matches(name, list(components))
-            raise ValueError(f"out_of_process names {name!r}, which is not a component of the system "
+            raise OutOfProcessError(f"out_of_process names {name!r}, which is not a component of the system "
                              f"(components: {', '.join(components)})"
                              + (f"; did you mean {hint[0]!r}?" if hint else ""))
-        t = DEFAULT_TIMEOUT if timeout is None else float(timeout)
+        try:
+            t = DEFAULT_TIMEOUT if timeout is None else float(timeout)
+        except (TypeError, ValueError):
+            t = float("nan")
         if not t > 0:
-            raise ValueError(f"out_of_process: the timeout of component {name!r} must be a positive number of "
+            raise OutOfProcessError(f"out_of_process: the timeout of component {name!r} must be a positive number of "
                              f"seconds, not {timeout!r}")
         out[name] = t
     return out
