@@ -6,6 +6,7 @@ The master knows FMI and SSP and nothing of Stewart platforms. Entry points:
 - :class:`Simulation` - set up once, step incrementally, reset, re-run;
 - :mod:`cosim.ssp` - read, write, pack and validate SSP files;
 - :mod:`cosim.recording` - observers: in-memory, CSV and HDF5 recorders;
+- :mod:`cosim.proxy` - components out of process (``Simulation(out_of_process=[...])``);
 - :mod:`cosim.errors` - the typed exceptions.
 """
 #: the package's version (the one place it is set; ``pyproject.toml`` reads it from here)

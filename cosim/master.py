@@ -308,17 +308,18 @@ class Simulation:
 
     def _setup_out_of_process(self, spec) -> None:
         """Folders that load the named components through the proxy (:mod:`cosim.proxy`)."""
-        from .proxy import normalize_out_of_process, prepare_out_of_process
+        from .proxy import build_proxy, normalize_out_of_process, prepare_out_of_process
 
         timeouts = normalize_out_of_process(spec, self.component_names)
         self.out_of_process = list(timeouts)
         self._instance_dirs = {}
+        binaries = build_proxy() if timeouts else None
         for comp in self.structure.system.components:
             if comp.name in timeouts:
                 md = self.model_descriptions[comp.name]
                 self._instance_dirs[comp.name] = str(prepare_out_of_process(
                     comp.name, self._unzipdirs[comp.source], md.coSimulation.modelIdentifier,
-                    Path(self._workdir, "proxy", comp.name), timeout=timeouts[comp.name]))
+                    Path(self._workdir, "proxy", comp.name), timeout=timeouts[comp.name], binaries=binaries))
 
     def _resolve_values(self, sets) -> None:
         assignments = (binding_assignments(self.structure)

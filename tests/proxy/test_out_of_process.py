@@ -140,6 +140,18 @@ def test_bad_out_of_process_arguments_are_refused_with_the_name(crash_system, sp
         cosim.Simulation(crash_system, out_of_process=spec)
 
 
+def test_without_a_compiler_the_error_says_what_is_needed(crash_system, monkeypatch):
+    import cosim.native
+    from cosim.errors import CosimError
+
+    def no_compiler():
+        raise cosim.native.CompilerNotFound("no C compiler found (tried cc, gcc, clang on PATH)")
+
+    monkeypatch.setattr(cosim.native, "find_compiler", no_compiler)
+    with pytest.raises(CosimError, match="running a component out of process needs a C compiler"):
+        cosim.Simulation(crash_system, out_of_process=["vendor"])
+
+
 # --------------------------------------------------------------------------- in process, with durable files
 IN_PROCESS_RUN = textwrap.dedent("""\
     import sys
