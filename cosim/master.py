@@ -176,7 +176,9 @@ class Simulation:
         (default 60). A crash or ``exit()`` of such an FMU, or no answer in time,
         ends the run with :class:`~cosim.errors.FMICallError` (fmi2Fatal) naming the
         component and the time, instead of ending the master's process. Needs a C
-        compiler (the proxy is compiled on first use into ``build/.proxy``).
+        compiler (the proxy is compiled on first use into ``build/.proxy``). Default:
+        the SSD's ``sc:OutOfProcess`` annotation elements (:mod:`cosim.ssp`), else
+        none; an empty list overrides the SSD.
 
     Attributes
     ----------
@@ -240,7 +242,9 @@ class Simulation:
         self._finalizer = weakref.finalize(self, _remove_workdir, self._workdir)
         try:
             self._setup(order, settings, parameter_set, start_values)
-            self._setup_out_of_process(out_of_process)
+            self._setup_out_of_process(out_of_process if out_of_process is not None else settings.out_of_process,
+                                       "out_of_process" if out_of_process is not None else
+                                       f"the SSD's OutOfProcess annotation ({self.structure.origin})")
         except BaseException:
             self._finalizer()
             raise
@@ -306,11 +310,11 @@ class Simulation:
             self.order = stepping_order(self.component_names, self.links)
         self.init_order = dataflow_order(self.component_names, self.links)
 
-    def _setup_out_of_process(self, spec) -> None:
+    def _setup_out_of_process(self, spec, what: str) -> None:
         """Folders that load the named components through the proxy (:mod:`cosim.proxy`)."""
         from .proxy import build_proxy, normalize_out_of_process, prepare_out_of_process
 
-        timeouts = normalize_out_of_process(spec, self.component_names)
+        timeouts = normalize_out_of_process(spec, self.component_names, what)
         self.out_of_process = list(timeouts)
         self._instance_dirs = {}
         binaries = build_proxy() if timeouts else None

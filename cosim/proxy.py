@@ -93,8 +93,10 @@ def build_proxy(cache_dir: Union[str, os.PathLike, None] = None) -> ProxyBinarie
     return ProxyBinaries(shim, server)
 
 
-def normalize_out_of_process(spec, components: Sequence[str]) -> dict:
+def normalize_out_of_process(spec, components: Sequence[str], what: str = "out_of_process") -> dict:
     """``{component: timeout [s]}`` from a list of names or a ``{name: timeout}`` mapping.
+
+    ``what`` names where the names came from, in messages.
 
     Raises
     ------
@@ -113,7 +115,7 @@ def normalize_out_of_process(spec, components: Sequence[str]) -> dict:
     for name, timeout in items:
         if name not in components:
             hint = close_matches(name, list(components))
-            raise OutOfProcessError(f"out_of_process names {name!r}, which is not a component of the system "
+            raise OutOfProcessError(f"{what} names {name!r}, which is not a component of the system "
                              f"(components: {', '.join(components)})"
                              + (f"; did you mean {hint[0]!r}?" if hint else ""))
         try:
@@ -121,7 +123,7 @@ def normalize_out_of_process(spec, components: Sequence[str]) -> dict:
         except (TypeError, ValueError):
             t = float("nan")
         if not t > 0:
-            raise OutOfProcessError(f"out_of_process: the timeout of component {name!r} must be a positive number of "
+            raise OutOfProcessError(f"{what}: the timeout of component {name!r} must be a positive number of "
                              f"seconds, not {timeout!r}")
         out[name] = t
     return out

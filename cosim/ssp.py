@@ -29,6 +29,7 @@ The master reads its own annotation, ``type="org.stewart-cosim"``, from the
         <sc:Step component="plant"/>        <!-- optional Gauss-Seidel order -->
         <sc:Step component="controller"/>
         <sc:Step component="excitation"/>
+        <sc:OutOfProcess component="controller" timeout="60"/>  <!-- optional, see cosim.proxy -->
       </sc:MasterAlgorithm>
     </ssc:Annotation>
 
@@ -378,12 +379,16 @@ class MasterSettings:
         Explicit Gauss-Seidel stepping order (component names).
     step_size_source : str or None
         Annotation type the step size came from.
+    out_of_process : dict or None
+        ``{component: timeout [s] or None}``: components to run in a child process
+        (``sc:OutOfProcess`` elements; :mod:`cosim.proxy`).
     """
 
     step_size: Optional[float] = None
     scheme: Optional[str] = None
     order: Optional[List[str]] = None
     step_size_source: Optional[str] = None
+    out_of_process: Optional[Dict[str, Optional[float]]] = None
 
 
 @dataclass
@@ -854,6 +859,8 @@ def _read_master_settings(structure: SystemStructure) -> MasterSettings:
             settings.scheme = el.get("scheme")
             steps = el.findall(f"{{{COSIM_NS}}}Step")
             settings.order = [s.get("component") for s in steps] if steps else None
+            oop = el.findall(f"{{{COSIM_NS}}}OutOfProcess")
+            settings.out_of_process = {o.get("component"): _float(o, "timeout", origin) for o in oop} or None
             return _with_foreign_step(settings, places)
     return _with_foreign_step(settings, places)
 
@@ -1070,8 +1077,9 @@ def write_ssd(structure: SystemStructure, path: Union[str, os.PathLike]) -> Path
 
 
 def master_annotation(step_size: Optional[float] = None, scheme: Optional[str] = None,
-                      order: Optional[Sequence[str]] = None) -> Annotation:
-    """Our ``org.stewart-cosim`` annotation holding step size, scheme and order."""
+                      order: Optional[Sequence[str]] = None,
+                      out_of_process: Optional[Mapping[str, Optional[float]]] = None) -> Annotation:
+    """Our ``org.stewart-cosim`` annotation holding step size, scheme, order and out-of-process components."""
     el = etree.Element(f"{{{COSIM_NS}}}MasterAlgorithm", nsmap={"sc": COSIM_NS})
     if step_size is not None:
         el.set("stepSize", _fmt_real(step_size))
@@ -1079,6 +1087,10 @@ def master_annotation(step_size: Optional[float] = None, scheme: Optional[str] =
         el.set("scheme", scheme)
     for name in order or ():
         etree.SubElement(el, f"{{{COSIM_NS}}}Step", component=name)
+    for name, timeout in (out_of_process or {}).items():
+        o = etree.SubElement(el, f"{{{COSIM_NS}}}OutOfProcess", component=name)
+        if timeout is not None:
+            o.set("timeout", _fmt_real(timeout))
     return Annotation(type=COSIM_ANNOTATION_TYPE, xml=etree.tostring(el, encoding="unicode"))
 
 

@@ -208,3 +208,36 @@ def test_cli_run_out_of_process_names_the_component_and_keeps_the_csv(crash_syst
     assert "died of signal 11" in proc.stderr
     header, rows = read_csv(out)
     np.testing.assert_array_equal(rows, as_matrix(healthy[:K_CRASH + 1]))
+
+
+# --------------------------------------------------------------------------- SSD annotation
+@pytest.fixture(scope="module")
+def annotated_system(tmp_path_factory, crash_fmu, source_fmu) -> Path:
+    """The crash system whose SSD asks for the vendor out of process (timeout 2 s)."""
+    from cosim import ssp as S
+    from cosim_testkit import make_system, write_package
+
+    fmus = {"source": source_fmu, "vendor": crash_fmu, "sink": crash_fmu}
+    structure = make_system(fmus, [("source.y", "vendor.u"), ("vendor.y", "sink.u")])
+    structure.default_experiment.annotations = [
+        S.master_annotation(STEP, None, ["source", "vendor", "sink"], out_of_process={"vendor": 2.0})]
+    return write_package(tmp_path_factory.mktemp("annotated") / "system", structure, fmus)
+
+
+def test_the_ssd_annotation_runs_a_component_out_of_process(annotated_system):
+    from cosim.ssp import SSPPackage, read_ssd
+
+    assert read_ssd(SSPPackage(annotated_system)).settings.out_of_process == {"vendor": 2.0}
+    sim = cosim.Simulation(annotated_system, start_values=crash("segfault"))
+    assert sim.out_of_process == ["vendor"]
+    with pytest.raises(FMICallError, match="died of signal 11") as info:
+        sim.step_until(STOP_TIME)
+    sim.close()
+    assert info.value.component == "vendor" and len(info.value.result) == K_CRASH + 1
+
+
+def test_an_explicit_empty_list_overrides_the_ssd(annotated_system, healthy):
+    with cosim.Simulation(annotated_system, out_of_process=[]) as sim:
+        sim.step_until(STOP_TIME)
+        assert sim.out_of_process == [] and not any(i.out_of_process for i in sim._instances)
+        np.testing.assert_array_equal(as_matrix(sim.result), as_matrix(healthy))
