@@ -81,7 +81,7 @@ def build_proxy(cache_dir: Union[str, os.PathLike, None] = None) -> ProxyBinarie
     from .native import CompileError, CompilerNotFound, compile_executable, compile_shared, fmi_headers
 
     cache = Path(cache_dir) if cache_dir is not None else _DEFAULT_CACHE
-    libs = ["dl"] if sys.platform.startswith("linux") else []
+    libs = ["dl", "pthread"] if sys.platform.startswith("linux") else []
     try:
         include = [fmi_headers("2"), PROXY_SOURCES]
         shim = compile_shared([PROXY_SOURCES / "proxy_shim.c"], cache, "cosim_proxy_shim", include, libs)

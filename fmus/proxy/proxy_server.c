@@ -10,12 +10,16 @@
  * call's REPLY (proxy_protocol.h). If the FMU crashes or calls exit(), this process
  * ends with it and the shim sees the socket close.
  *
+ * Frames are written under one mutex, so an FMU that logs from a thread of its own
+ * cannot interleave its message with a reply.
+ *
  * After fmi2FreeInstance the process ends with _exit(0): the FMU's library
  * destructors and atexit handlers are not run (an FMU that corrupts memory at
  * teardown cannot turn a finished run into a crash).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <unistd.h>
@@ -61,18 +65,30 @@ typedef struct {
 static int sock = -1;
 static Functions F;
 static fmi2Component comp = NULL;
-static pbuf in, out, logframe;
+static pbuf in, out;
 static char *instance_name = NULL; /* kept for the FMU's lifetime */
+static pthread_mutex_t write_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static int send_frame(const pbuf *b)
+{
+    pthread_mutex_lock(&write_lock);
+    int r = proxy_write_full(sock, b->data, b->len);
+    pthread_mutex_unlock(&write_lock);
+    return r;
+}
 
 /* ------------------------------------------------------------------ logging */
 static void send_log(fmi2Status status, const char *category, const char *text)
 {
-    pbuf_begin_frame(&logframe, KIND_LOG);
-    pbuf_i32(&logframe, (int32_t)status);
-    pbuf_str(&logframe, category);
-    pbuf_str(&logframe, text);
-    pbuf_end_frame(&logframe);
-    if (!logframe.bad && proxy_write_full(sock, logframe.data, logframe.len) < 0)
+    pbuf frame = {0}; /* a frame of its own: the logger may be called from any thread */
+    pbuf_begin_frame(&frame, KIND_LOG);
+    pbuf_i32(&frame, (int32_t)status);
+    pbuf_str(&frame, category);
+    pbuf_str(&frame, text);
+    pbuf_end_frame(&frame);
+    int r = frame.bad ? 1 : send_frame(&frame);
+    free(frame.data);
+    if (r < 0)
         _exit(0); /* the host is gone */
 }
 
@@ -439,7 +455,7 @@ int main(int argc, char **argv)
             reply_begin();
             reply_status(fmi2Fatal);
             pbuf_end_frame(&out);
-            proxy_write_full(sock, out.data, out.len);
+            send_frame(&out);
         }
         _exit(3);
     }
@@ -498,7 +514,7 @@ int main(int argc, char **argv)
         }
         reply_status(s);
         pbuf_end_frame(&out);
-        if (out.bad || proxy_write_full(sock, out.data, out.len) < 0)
+        if (out.bad || send_frame(&out) < 0)
             _exit(0);
         if (op == OP_FREE_INSTANCE)
             _exit(0);

@@ -263,7 +263,12 @@ static int start_server(Proxy *p, const Conf *c, char *err, size_t errsize)
         snprintf(err, errsize, "the proxy server %s cannot be run: %s", c->server, strerror(errno));
         return 0;
     }
-    if (socketpair(AF_UNIX, SOCK_STREAM, 0, sv) != 0) {
+#ifdef SOCK_CLOEXEC /* atomic: no other thread of the host can fork between creating and marking */
+    int type = SOCK_STREAM | SOCK_CLOEXEC;
+#else
+    int type = SOCK_STREAM;
+#endif
+    if (socketpair(AF_UNIX, type, 0, sv) != 0) {
         snprintf(err, errsize, "socketpair failed: %s", strerror(errno));
         return 0;
     }
