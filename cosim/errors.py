@@ -127,6 +127,11 @@ class FMICallError(CosimError):
         elif self.status == 2:
             what = ("The FMU discarded the step (e.g. a non-finite input or a diverging state): check the "
                     "inputs and parameters near this time, or try a smaller step size.")
+        elif self.status == 4 and any("run out of process)" in line for line in self.log):
+            what = ("The FMU's own process ended or hung (the log above says how, and in which call); the "
+                    "master and the other components were not affected. To see where it fails, run that "
+                    "component in process under a debugger (gdb --args python ...), or report it with the "
+                    "call and time above to the FMU's vendor.")
         elif self.status == 4:
             what = ("The FMU failed fatally (the reason is in the log above); the instance gets no further "
                     "FMI calls but fmi2FreeInstance.")

@@ -87,6 +87,7 @@ def test_a_crash_out_of_process_ends_the_run_with_an_error_and_keeps_the_results
     assert "component 'vendor'" in text and "at t = 0.05 s" in text
     assert ended in text, text
     assert "fmi2DoStep(currentCommunicationPoint = 0.05, communicationStepSize = 0.001)" in text
+    assert "The FMU's own process ended or hung" in text
     # every row up to the last completed step, in memory and in both files, and nothing after
     expected = as_matrix(healthy[:K_CRASH + 1])
     assert e.result["time"][-1] == CRASH_TIME
