@@ -242,3 +242,14 @@ def test_an_explicit_empty_list_overrides_the_ssd(annotated_system, healthy):
         sim.step_until(STOP_TIME)
         assert sim.out_of_process == [] and not any(i.out_of_process for i in sim._instances)
         np.testing.assert_array_equal(as_matrix(sim.result), as_matrix(healthy))
+
+
+def test_cli_run_durable_keeps_the_rows_when_the_master_itself_crashes(crash_system, healthy, tmp_path):
+    out = tmp_path / "durable.csv"
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(crash_system), "--stop-time",
+                           repr(STOP_TIME), "--durable", "--set", "vendor.crash_mode=1",
+                           "--set", f"vendor.crash_time={CRASH_TIME!r}", "--csv", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == -signal.SIGSEGV, proc.stderr  # in process: the crash takes the master with it
+    header, rows = read_csv(out)
+    np.testing.assert_array_equal(rows, as_matrix(healthy[:K_CRASH + 1]))
