@@ -171,7 +171,10 @@ def prepare_out_of_process(component: str, unzipdir: Union[str, os.PathLike], mo
     conf = [f"server={binaries.server.resolve()}", f"library={real}", f"timeout={float(timeout)!r}"]
     if resources.is_dir():
         conf.append(f"resources={resources.as_uri()}")
-        (dest / "resources").symlink_to(resources, target_is_directory=True)
+        try:
+            (dest / "resources").symlink_to(resources, target_is_directory=True)
+        except OSError:  # a file system without links: the FMU reads the original anyway (conf), a copy is for the host
+            shutil.copytree(resources, dest / "resources", symlinks=True)
     (bindir / CONF_NAME).write_text("\n".join(conf) + "\n", encoding="utf-8")
     if (unzipdir / "modelDescription.xml").is_file():
         shutil.copy2(unzipdir / "modelDescription.xml", dest / "modelDescription.xml")

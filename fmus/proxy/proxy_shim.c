@@ -10,9 +10,9 @@
  *
  * What the host is told when the child goes away: if the socket closes (the FMU
  * crashed, called exit() or was killed) or no answer arrives within the timeout
- * (the FMU hangs: the child is then killed), the call returns fmi2Fatal after a
- * log message, category "proxy", that names the instance, the process, how it
- * ended ("signal 11 (Segmentation fault)", "exit code 3") and the call with its
+ * (the FMU hangs: the child is then killed; sending is bounded by the same
+ * timeout), the call returns fmi2Fatal after a log message, category "proxy",
+ * that names the instance, the process, how it ended ("signal 11 (Segmentation fault)", "exit code 3") and the call with its
  * simulated time. Every later call returns fmi2Fatal at once, and
  * fmi2FreeInstance only releases this side's memory. The host never waits longer
  * than the timeout and never receives SIGPIPE.
@@ -175,7 +175,7 @@ static fmi2Status call(Proxy *p, const char *function)
         return fmi2Error;
     }
     if (proxy_write_full(p->sock, p->req.data, p->req.len) < 0)
-        return lost(p, function, 0);
+        return lost(p, function, errno == EAGAIN || errno == EWOULDBLOCK);
     for (;;) {
         uint32_t kind = 0;
         int r = proxy_read_frame(p->sock, &p->rep, &kind);
@@ -297,6 +297,7 @@ static int start_server(Proxy *p, const Conf *c, char *err, size_t errsize)
     tv.tv_sec = (time_t)c->timeout;
     tv.tv_usec = (suseconds_t)((c->timeout - (double)tv.tv_sec) * 1e6);
     setsockopt(sv[0], SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+    setsockopt(sv[0], SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv); /* a large request to a hung child */
 #ifdef SO_NOSIGPIPE
     {
         int one = 1;
