@@ -12,10 +12,11 @@
  * crashed, called exit() or was killed) or no answer arrives within the timeout
  * (the FMU hangs: the child is then killed; sending is bounded by the same
  * timeout), the call returns fmi2Fatal after a log message, category "proxy",
- * that names the instance, the process, how it ended ("signal 11 (Segmentation fault)", "exit code 3") and the call with its
- * simulated time. Every later call returns fmi2Fatal at once, and
- * fmi2FreeInstance only releases this side's memory. The host never waits longer
- * than the timeout and never receives SIGPIPE.
+ * that names the instance, the process, how it ended ("died of signal 11
+ * (Segmentation fault)", "exited with code 3") and the call with its simulated
+ * time. Every later call returns fmi2Fatal at once, and fmi2FreeInstance only
+ * releases this side's memory. The host never waits longer than the timeout and
+ * never receives SIGPIPE.
  *
  * Configuration: the file cosim_proxy.conf next to this library (found with
  * dladdr), one key=value a line:
