@@ -18,11 +18,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "master"))
 
 from cosim_testkit import SLAVES, build_fmus, make_system, write_package  # noqa: E402
-from crashkit import MODES, build_crash_fmu  # noqa: E402
-
-STEP = 1e-3
-CRASH_TIME = 0.05  #: on the grid: k = 50
-STOP_TIME = 0.1
+from crashkit import STEP, build_crash_fmu  # noqa: E402
 
 
 @pytest.fixture(scope="session")
@@ -43,23 +39,3 @@ def crash_system(tmp_path_factory, crash_fmu, source_fmu) -> Path:
     structure = make_system(fmus, [("source.y", "vendor.u"), ("vendor.y", "sink.u")], step_size=STEP,
                             order=["source", "vendor", "sink"])
     return write_package(tmp_path_factory.mktemp("crash_system") / "system", structure, fmus)
-
-
-def crash(mode: str, time: float = CRASH_TIME) -> dict:
-    return {"vendor.crash_mode": MODES[mode], "vendor.crash_time": time}
-
-
-def child_processes() -> list:
-    """Command lines of this process's children (Linux: /proc)."""
-    out = []
-    for task in Path("/proc/self/task").glob("*"):
-        try:
-            pids = (task / "children").read_text().split()
-        except OSError:
-            continue
-        for pid in pids:
-            try:
-                out.append(Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode())
-            except OSError:
-                pass
-    return out

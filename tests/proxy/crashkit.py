@@ -16,9 +16,14 @@ REPO = Path(__file__).resolve().parents[2]
 CRASH_SOURCE = REPO / "fmus" / "testing" / "crash_fmu.c"
 MODES = {"none": 0, "segfault": 1, "exit": 2, "hang": 3, "abort": 4}
 
+#: the test system of conftest.py
+STEP = 1e-3
+CRASH_TIME = 0.05  #: on the grid: k = 50
+STOP_TIME = 0.1
+
 MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="2.0" modelName="CrashTest" guid="{guid}"
-    description="Passes u to y (one step late) and crashes on request (tests of out-of-process components)"
+    description="Passes u to y (y after a step = u set before it) and crashes on request (tests of out-of-process components)"
     generationTool="stewart-cosim tests" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="CrashTest" canHandleVariableCommunicationStepSize="true"/>
   <ModelVariables>
@@ -60,3 +65,23 @@ def build_crash_fmu(work: Path) -> Path:
         z.write(lib, f"binaries/{_platform_dir()}/CrashTest{ext}")
         z.write(CRASH_SOURCE, "sources/crash_fmu.c")
     return fmu
+
+
+def crash(mode: str, time: float = CRASH_TIME) -> dict:
+    return {"vendor.crash_mode": MODES[mode], "vendor.crash_time": time}
+
+
+def child_processes() -> list:
+    """Command lines of this process's children (Linux: /proc)."""
+    out = []
+    for task in Path("/proc/self/task").glob("*"):
+        try:
+            pids = (task / "children").read_text().split()
+        except OSError:
+            continue
+        for pid in pids:
+            try:
+                out.append(Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode())
+            except OSError:
+                pass
+    return out

@@ -23,7 +23,7 @@ from cosim.errors import FMICallError
 from cosim.proxy import OutOfProcessError
 from cosim.recording import CSVRecorder, HDF5Recorder
 
-from conftest import CRASH_TIME, STEP, STOP_TIME, child_processes, crash
+from crashkit import CRASH_TIME, STEP, STOP_TIME, child_processes, crash
 
 K_CRASH = round(CRASH_TIME / STEP)  # the step that misbehaves starts at t_50
 
