@@ -193,6 +193,15 @@ class Simulation:
         be compiled or is compiled already, unless ``STEWART_COSIM_KERNEL=0``; False: the
         Python loop; True: the kernel or a :class:`~cosim.errors.CosimError` saying why
         not. The results are the same bits either way.
+    out_of_process : sequence of str or dict, optional
+        Components whose FMU runs in a child process of its own (:mod:`cosim.proxy`),
+        as names, or ``{name: timeout}`` with the seconds to wait for any answer
+        (default 60). A crash or ``exit()`` of such an FMU, or no answer in time,
+        ends the run with :class:`~cosim.errors.FMICallError` (fmi2Fatal) naming the
+        component and the time, instead of ending the master's process. Needs a C
+        compiler (the proxy is compiled on first use into ``build/.proxy``). Default:
+        the SSD's ``sc:OutOfProcess`` annotation elements (:mod:`cosim.ssp`), else
+        none; an empty list overrides the SSD.
 
     Attributes
     ----------
@@ -226,7 +235,7 @@ class Simulation:
                  output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
                  record: bool = True, decimation: int = 1, strict: bool = False,
                  ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
-                 kernel: Optional[bool] = None):
+                 kernel: Optional[bool] = None, out_of_process=None):
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
@@ -260,6 +269,9 @@ class Simulation:
         self._finalizer = weakref.finalize(self, _remove_workdir, self._workdir)
         try:
             self._setup(order, settings, parameter_set, start_values)
+            self._setup_out_of_process(out_of_process if out_of_process is not None else settings.out_of_process,
+                                       "out_of_process" if out_of_process is not None else
+                                       f"the SSD's OutOfProcess annotation ({self.structure.origin})")
         except BaseException:
             self._finalizer()
             raise
@@ -324,6 +336,21 @@ class Simulation:
         else:
             self.order = stepping_order(self.component_names, self.links)
         self.init_order = dataflow_order(self.component_names, self.links)
+
+    def _setup_out_of_process(self, spec, what: str) -> None:
+        """Folders that load the named components through the proxy (:mod:`cosim.proxy`)."""
+        from .proxy import build_proxy, normalize_out_of_process, prepare_out_of_process
+
+        timeouts = normalize_out_of_process(spec, self.component_names, what)
+        self.out_of_process = list(timeouts)
+        self._instance_dirs = {}
+        binaries = build_proxy() if timeouts else None
+        for comp in self.structure.system.components:
+            if comp.name in timeouts:
+                md = self.model_descriptions[comp.name]
+                self._instance_dirs[comp.name] = str(prepare_out_of_process(
+                    comp.name, self._unzipdirs[comp.source], md.coSimulation.modelIdentifier,
+                    Path(self._workdir, "proxy", comp.name), timeout=timeouts[comp.name], binaries=binaries))
 
     def _resolve_values(self, sets) -> None:
         assignments = (binding_assignments(self.structure)
@@ -611,7 +638,8 @@ class Simulation:
         try:
             if not reuse:
                 self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
-                                               self._unzipdirs[c.source], self._log_capacity)
+                                               self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
+                                               self._log_capacity, out_of_process=c.name in self._instance_dirs)
                                    for c in self.structure.system.components]
                 self._build_layout()
                 for inst in self._instances:
@@ -867,7 +895,10 @@ class Simulation:
 
         plan, run, observers = self._plan, self._sk_run, self._hook_observers
         plan.stride = stride_of(observers)
-        plan.record_rows = len(self._record) if observers else 0
+        # a durable recorder writes each row as its step completes (a crash of the process keeps it):
+        # the kernel then hands over every recorded row at once, not in blocks
+        durable = any(getattr(o, "durable", False) for o in observers)
+        plan.record_rows = (1 if durable else len(self._record)) if observers else 0
         ref = ctypes.byref(plan)
         a, b, den = self._a, self._b, self._den
         exact = exact_time_grid(a, b, den, k1)
@@ -1120,7 +1151,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
                  start_values: Optional[Mapping[str, Any]] = None, output: Optional[Sequence[str]] = None,
                  start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
                  order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
-                 ssd_name: Optional[str] = None) -> np.ndarray:
+                 ssd_name: Optional[str] = None, out_of_process=None) -> np.ndarray:
     """Simulate an SSP system and return the results (FMPy-style).
 
     Parameters
@@ -1153,6 +1184,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
         Show a progress bar.
     ssd_name : str, optional
         A non-default SSD of the package.
+    out_of_process : sequence of str or dict, optional
+        Components to run in child processes of their own (see :class:`Simulation`).
 
     Returns
     -------
@@ -1181,7 +1214,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
                      stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
                      recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
-                     progress=progress)
+                     progress=progress, out_of_process=out_of_process)
     try:
         return sim.run()
     finally:
