@@ -7,6 +7,8 @@ build/StewartIsolation.ssp --stop-time 1``.
 """
 from __future__ import annotations
 
+import re
+
 import csv
 import json
 import os
@@ -50,7 +52,7 @@ class TestHelp:
             assert f"    {command} " in out
         assert "typical workflow:" in out and "stewart-cosim run build/StewartIsolation.ssp --stop-time 1" in out
         for cls, exit_code, _, _ in EXIT_CODES:
-            assert f"  {exit_code}    " in out, cls
+            assert re.search(rf"^  {exit_code} +\S", out, re.M), cls
 
     @pytest.mark.parametrize("command", ["build", "run", "validate", "params"])
     def test_every_command_has_a_description_with_an_example(self, cli, command):
