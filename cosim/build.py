@@ -221,7 +221,8 @@ def check_fmu(path: Path | str) -> List[str]:
     try:
         md = read_model_description(str(path))
         ext = {"linux": ".so", "win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
-        binary = f"binaries/{_platform_dir()}/{md.coSimulation.modelIdentifier}{ext}"
+        kind = md.coSimulation or md.modelExchange
+        binary = f"binaries/{_platform_dir()}/{kind.modelIdentifier}{ext}"
         with zipfile.ZipFile(path) as z:
             if binary not in z.namelist():
                 problems.append(f"{path}: no binary {binary} for this platform ({platform.platform()})")

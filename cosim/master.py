@@ -70,6 +70,7 @@ from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBi
                      UnknownVariableError)
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
+from .model_exchange import ModelExchangeInstance, component_settings
 from .parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
 from .recording import BusLayout, MemoryRecorder, Observer
 from .ssp import FMU_MIME_TYPE, SSPPackage, SystemStructure, binding_assignments, load_parameter_sets, read_ssd
@@ -170,6 +171,13 @@ class Simulation:
         Show a tqdm progress bar on long runs.
     log_capacity : int, optional
         Log lines kept per FMU for error messages.
+    model_exchange : dict, optional
+        ``{component: settings}``: run these components as FMI 2.0 model exchange, the
+        master integrating them (:mod:`cosim.model_exchange`); settings is a dict
+        (``{"solver": "cvode", "substeps": 4, "rtol": 1e-8, ...}``, over the component's
+        SSD annotation), True (the annotation's or the defaults) or False (co-simulation
+        for an FMU that offers both, whatever the annotation says). Components whose FMU
+        offers model exchange only are integrated in any case.
 
     Attributes
     ----------
@@ -186,6 +194,8 @@ class Simulation:
         keeps its start value (or the value set for it).
     warnings : list of str
         Unconnected inputs without a set value, ignored SSD binding names.
+    model_exchange : dict
+        ``{component: ModelExchangeSettings}`` of the components the master integrates.
 
     Examples
     --------
@@ -202,7 +212,9 @@ class Simulation:
                  parameter_set=None, start_values: Optional[Mapping[str, Any]] = None,
                  output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
                  record: bool = True, decimation: int = 1, strict: bool = False,
-                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500):
+                 ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
+                 model_exchange: Optional[Mapping[str, Any]] = None):
+        self._model_exchange_option = dict(model_exchange or {})
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
@@ -271,11 +283,23 @@ class Simulation:
             except Exception as e:
                 raise CosimError(f"component {comp.name!r}: cannot read the model description of "
                                  f"{comp.source}: {e}") from e
-            if md.fmiVersion != "2.0" or md.coSimulation is None:
+            if md.fmiVersion != "2.0" or (md.coSimulation is None and md.modelExchange is None):
                 raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
-                                 f"{'without' if md.coSimulation is None else 'with'} co-simulation; "
-                                 "this master runs FMI 2.0 co-simulation FMUs")
+                                 f"{'with' if md.coSimulation is not None else 'without'} co-simulation and "
+                                 f"{'with' if md.modelExchange is not None else 'without'} model exchange; "
+                                 "this master runs FMI 2.0 co-simulation and model-exchange FMUs")
             self.model_descriptions[comp.name] = md
+        # which components the master integrates (FMI 2.0 model exchange), and how (cosim.model_exchange)
+        unknown = sorted(set(self._model_exchange_option) - set(self.component_names))
+        if unknown:
+            raise CosimError(f"model_exchange names no component of the system: {unknown}; components: "
+                             f"{self.component_names}")
+        self.model_exchange = {}
+        for comp in system.components:
+            me = component_settings(comp, self.model_descriptions[comp.name],
+                                    self._model_exchange_option.get(comp.name))
+            if me is not None:
+                self.model_exchange[comp.name] = me
 
         self.links, problems = resolve_connections(self.structure, self.model_descriptions)
         if problems:
@@ -584,6 +608,10 @@ class Simulation:
             if not reuse:
                 self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
                                                self._unzipdirs[c.source], self._log_capacity)
+                                   if c.name not in self.model_exchange else
+                                   ModelExchangeInstance(c.name, self.model_descriptions[c.name],
+                                                         self._unzipdirs[c.source], self._log_capacity,
+                                                         self.model_exchange[c.name])
                                    for c in self.structure.system.components]
                 self._build_layout()
                 for inst in self._instances:
@@ -957,7 +985,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
                  start_values: Optional[Mapping[str, Any]] = None, output: Optional[Sequence[str]] = None,
                  start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
                  order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
-                 ssd_name: Optional[str] = None) -> np.ndarray:
+                 ssd_name: Optional[str] = None, model_exchange: Optional[Mapping[str, Any]] = None) -> np.ndarray:
     """Simulate an SSP system and return the results (FMPy-style).
 
     Parameters
@@ -990,6 +1018,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
         Show a progress bar.
     ssd_name : str, optional
         A non-default SSD of the package.
+    model_exchange : dict, optional
+        Components to run as FMI 2.0 model exchange, and how (see :class:`Simulation`).
 
     Returns
     -------
@@ -1018,7 +1048,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
                      stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
                      recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
-                     progress=progress)
+                     progress=progress, model_exchange=model_exchange)
     try:
         return sim.run()
     finally:

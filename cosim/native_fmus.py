@@ -46,6 +46,9 @@ class NativeSource:
     defines: Dict[str, str] = field(default_factory=dict)  #: compile-time macros
     #: twin name -> (name, unit) in this FMU (a vendor's naming); the C keeps the twin's macros
     renames: Dict[str, tuple] = field(default_factory=dict)
+    #: "co-simulation", or "model-exchange": the layer compiled with NATIVE_MODEL_EXCHANGE
+    #: (fmi2_native_me.c), the model's model_me_* functions, state variables in the model description
+    kind: str = "co-simulation"
 
 
 def _vendor_renames() -> Dict[str, tuple]:
@@ -72,7 +75,26 @@ NATIVE_SOURCES: Dict[str, NativeSource] = {
         "LADRC as a vendor might export it: measurement y[1..6], leg forces u[1..6] and u_cmd[1..6] in mN "
         "(u_max stays in N); otherwise LADRCNative", defines={"LADRC_FORCE_SCALE": "1000.0"},
         renames=_vendor_renames()),
+    # The plant for an importer that integrates it (FMI 2.0 model exchange): the same variables and
+    # holds, the state X and its derivative from the generated dynamics (fmus/README.md, "Model exchange").
+    "StewartPlatformNativeME": NativeSource(
+        "StewartPlatformNativeME", "StewartPlatform", ("fmi2_native.c", "plant_model.c", "plant_core.c"),
+        "Hybrid six-axis Stewart isolation platform, native C, FMI 2.0 model exchange: the state derivative from "
+        "the nonlinear dynamics generated from the Python model; inputs held as in the co-simulation FMU "
+        "(forces constant, fourth-order Taylor base hold from the time the base motion is set)",
+        defines={"NATIVE_MODEL_EXCHANGE": "1"}, kind="model-exchange"),
 }
+
+#: C files a layer includes rather than compiles (shipped in sources/, part of the fingerprint)
+INCLUDED_SOURCES = ("fmi2_native_me.c",)
+
+#: the model-exchange plant's state (plant_core.h's X) and its nominal magnitudes (plant_model.c's ME_NOMINAL_*)
+PLANT_STATES = ([(f"state[{i + 1}]", ["m", "m", "m", "rad", "rad", "rad"][i], 1e-6,
+                  f"payload pose displacement from home, component {i + 1} (x, y, z, phi, theta, psi) [model exchange "
+                  "state]") for i in range(6)]
+                + [(f"state[{i + 7}]", ["m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s"][i], 1e-4,
+                    f"payload twist in O, component {i + 1} (velocity of P's origin, then angular velocity) [model "
+                    "exchange state]") for i in range(6)])
 
 _TYPES = {"Real": "T_REAL", "Integer": "T_INTEGER", "Boolean": "T_BOOLEAN", "String": "T_STRING"}
 _CAUSALITY = {"parameter": "C_PARAMETER", "calculatedParameter": "C_CALCULATED", "input": "C_INPUT",
@@ -173,6 +195,8 @@ def _native_md(twin_fmu: Path, src: NativeSource, sources_hash: str):
     cs.set("canSerializeFMUstate", "true")
     if src.renames:
         _rename(root, src.renames)
+    if src.kind == "model-exchange":
+        _as_model_exchange(root, src.name)
     if src.twin == "StewartPlatform":  # the native plant integrates the nonlinear dynamics only
         for sv in root.find("ModelVariables"):
             if sv.get("name") == "solver.mode":
@@ -180,6 +204,69 @@ def _native_md(twin_fmu: Path, src: NativeSource, sources_hash: str):
                 sv.set("description", "nonlinear: the full nonlinear dynamics with RK4 substeps (the native plant's "
                                       "only mode; 'linear' is refused: use the Python StewartPlatform for it)")
     return root, "{" + guid + "}"
+
+
+def _as_model_exchange(root, model_identifier: str) -> None:
+    """Turn the plant's co-simulation model description into a model-exchange one: the
+    ``ModelExchange`` element in place of ``CoSimulation``, the state ``state[1..12]`` and its
+    derivative ``der(state[i])`` (appended, value references after the twin's), and a
+    ``ModelStructure`` with the outputs' and derivatives' dependencies on states and inputs."""
+    from lxml import etree
+
+    cs = root.find("CoSimulation")
+    me = etree.Element("ModelExchange", modelIdentifier=model_identifier, needsExecutionTool="false",
+                       completedIntegratorStepNotNeeded="true", canBeInstantiatedOnlyOncePerProcess="false",
+                       canNotUseMemoryManagementFunctions="true", canGetAndSetFMUstate="true",
+                       canSerializeFMUstate="true", providesDirectionalDerivative="false")
+    cs.addprevious(me)
+    root.remove(cs)
+    mv = root.find("ModelVariables")
+    svs = list(mv)
+    index = {sv.get("name"): i + 1 for i, sv in enumerate(svs)}  # FMI indices are 1-based list positions
+    n = len(svs)
+    for sv in svs:
+        if sv.get("name") == "solver.substeps":
+            sv.set("description", "RK4 steps per communication step of the co-simulation FMU; not used in model "
+                                  "exchange, where the importer integrates")
+        if sv.get("name") == "solver.mode":
+            sv.set("description", "nonlinear: the full nonlinear dynamics (the only mode; 'linear' is refused)")
+    der_units = {"m": "m/s", "rad": "rad/s", "m/s": "m/s2", "rad/s": "rad/s2"}
+    for i, (name, unit, nominal, description) in enumerate(PLANT_STATES):
+        sv = etree.SubElement(mv, "ScalarVariable", name=name, valueReference=str(n + i), description=description,
+                              causality="local", variability="continuous", initial="calculated")
+        etree.SubElement(sv, "Real", unit=unit, nominal=repr(nominal))
+    for i, (name, unit, _, _) in enumerate(PLANT_STATES):
+        sv = etree.SubElement(mv, "ScalarVariable", name=f"der({name})", valueReference=str(n + 12 + i),
+                              description=f"time derivative of {name} [{der_units[unit]}]", causality="local",
+                              variability="continuous", initial="calculated")
+        etree.SubElement(sv, "Real", unit=der_units[unit], derivative=str(n + 1 + i))
+    states = [str(n + 1 + i) for i in range(12)]
+    inputs = [str(index[f"{g}[{i}]"]) for g in ("leg.force", "payload.wrench", "base.pose", "base.velocity",
+                                               "base.acceleration", "base.jerk", "base.snap") for i in range(1, 7)]
+    base = inputs[12:]
+
+    def deps(group: str) -> str:
+        if group in ("payload.pose", "payload.velocity"):
+            return " ".join(states)
+        if group in ("leg.length", "leg.velocity"):
+            return " ".join(base + states)
+        return " ".join(inputs + states)  # payload.acceleration: the dynamics, every input
+
+    ms = root.find("ModelStructure")
+    for u in ms.find("Outputs"):
+        group = svs[int(u.get("index")) - 1].get("name").split("[")[0]
+        u.set("dependencies", deps(group))
+    derivatives = etree.Element("Derivatives")
+    for i in range(12):
+        etree.SubElement(derivatives, "Unknown", index=str(n + 13 + i),
+                         dependencies=" ".join(states + (inputs if i >= 6 else [])))
+    ms.find("Outputs").addnext(derivatives)
+    init = ms.find("InitialUnknowns")
+    initial = [str(index[f"initial.{q}[{i}]"]) for q in ("pose", "velocity") for i in range(1, 7)]
+    for i in range(12):
+        etree.SubElement(init, "Unknown", index=str(n + 1 + i), dependencies=" ".join(initial))
+    for i in range(12):
+        etree.SubElement(init, "Unknown", index=str(n + 13 + i))
 
 
 def _rename(root, renames: Dict[str, tuple]) -> None:
@@ -232,8 +319,9 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
             raise BuildError(f"native FMU {name}: the dynamics generator needs CasADi ({e}); pip install casadi") from e
         generated = list(gen.paths)
     c_sources = [NATIVE_DIR / f for f in src.sources] + [FMI2_BASE[0]]
+    included = [NATIVE_DIR / f for f in INCLUDED_SOURCES]
     h = hashlib.sha256()
-    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated:
+    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated:
         h.update(f.name.encode() + f.read_bytes())
     with zipfile.ZipFile(twin) as z:
         h.update(z.read("modelDescription.xml"))
@@ -255,10 +343,10 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     fmu = out_dir / f"{name}.fmu"
     files = {"modelDescription.xml": _xml(root),
              f"binaries/{_platform_dir()}/{name}{'.dylib' if sys.platform == 'darwin' else '.so'}": lib.read_bytes()}
-    for f in c_sources + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated + [work / "native_vars.h",
+    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated + [work / "native_vars.h",
                                                                                          work / "platform_params.h"]:
         files[f"sources/{f.name}"] = f.read_bytes()
-    files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c]).encode()
+    files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c], src.defines).encode()
     tmp = fmu.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for arc, data in files.items():
@@ -274,9 +362,10 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     return fmu
 
 
-def _native_readme(name: str, c_files: List[str]) -> str:
+def _native_readme(name: str, c_files: List[str], defines: Optional[Dict[str, str]] = None) -> str:
+    d = "".join(f"-D{k}={v} " for k, v in sorted((defines or {}).items()))
     return (f"{name}: C sources of this FMU (stewart-cosim). Compile for another platform with the FMI 2.0 headers:\n\n"
-            f"    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden -I. -I<FMI 2.0 headers> {' '.join(c_files)} \\\n"
+            f"    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden {d}-I. -I<FMI 2.0 headers> {' '.join(c_files)} \\\n"
             f"       -o ../binaries/<platform>/{name}.so -lm\n\n"
             "stewart_dynamics*.c are generated from the Python model (stewart_model.codegen, CasADi); the rest is "
             "written for stewart-cosim. libc and libm only.\n")

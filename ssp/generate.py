@@ -76,7 +76,25 @@ VARIANTS = {
                          "stewart-cosim default system with the native (C) nonlinear plant StewartPlatformNative"),
     "native.ssd": ({"plant": "StewartPlatformNative", "controller": "LADRCNative"},
                    "stewart-cosim default system with the native (C) plant and controller: no Python in the loop"),
+    "me_plant.ssd": ({"plant": "StewartPlatformNativeME"},
+                     "stewart-cosim default system with the plant as FMI 2.0 model exchange (StewartPlatformNativeME), "
+                     "integrated by the master: RK4, one substep per communication step, as the co-simulation plant"),
 }
+
+#: variant -> {component: the org.stewart-cosim ModelExchange annotation's settings} (cosim.model_exchange)
+MODEL_EXCHANGE = {"me_plant.ssd": {"plant": {"solver": "fixed-step", "substeps": "1"}}}
+
+
+def model_exchange_annotation(settings):
+    """A component's ``org.stewart-cosim`` annotation asking the master for model exchange."""
+    from lxml import etree
+
+    from cosim import ssp
+
+    el = etree.Element(f"{{{ssp.COSIM_NS}}}ModelExchange", nsmap={"sc": ssp.COSIM_NS})
+    for k, v in settings.items():
+        el.set(k, v)
+    return ssp.Annotation(type=ssp.COSIM_ANNOTATION_TYPE, xml=etree.tostring(el, encoding="unicode"))
 
 
 def vendor_variant(structure):
@@ -216,6 +234,8 @@ def build(out: Path):
         for comp in variant.system.components:
             if comp.name in swap:
                 comp.source = f"resources/{swap[comp.name]}.fmu"
+            if comp.name in MODEL_EXCHANGE.get(file, {}):
+                comp.annotations.append(model_exchange_annotation(MODEL_EXCHANGE[file][comp.name]))
         variant.description = description
         ssp.write_ssd(variant, out / file)
     ssp.write_ssd(vendor_variant(structure), out / "vendor_controller.ssd")

@@ -36,6 +36,7 @@
 #include "fmi2_base.h"
 #include "native_model.h"
 #include "native_vars.h"
+#include "fmi2_native_me.h" /* the model-exchange hooks (empty unless NATIVE_MODEL_EXCHANGE) */
 
 /* the model (native_model.h); Values is defined by native_vars.h */
 size_t model_size(void);
@@ -51,6 +52,7 @@ typedef struct {
     unsigned char *model_backup;
     size_t model_bytes;
     char msg[2048];
+    ME_FIELDS
 } Instance;
 
 typedef struct {
@@ -111,6 +113,12 @@ static fmi2Status report(Instance *c, const char *fn, ModelStatus s)
     return fmi2Error;
 }
 
+#ifdef NATIVE_MODEL_EXCHANGE
+static void me_exit_initialization(Instance *c);
+static fmi2Status me_prepare_get(Instance *c);
+static void me_after_set_real(Instance *c, const fmi2ValueReference vr[], size_t nvr);
+#endif
+
 /* ------------------------------------------------------------------ lifecycle */
 FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                           fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
@@ -121,7 +129,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     (void)visible;
     memset(&tmp, 0, sizeof tmp);
     fmi2_base_init(&tmp.b, instanceName, functions, loggingOn);
-    if (fmuType != fmi2CoSimulation) {
+    if (fmuType != fmi2CoSimulation && !ME_ACCEPTS(fmuType)) {
         ERR(&tmp, "fmi2Instantiate: %s supports co-simulation only (fmuType = %d)", MODEL_IDENTIFIER_STR, (int)fmuType);
         return NULL;
     }
@@ -147,6 +155,9 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     c->model_backup = mb;
     c->model_bytes = nb;
     set_defaults(&c->v);
+#ifdef NATIVE_MODEL_EXCHANGE
+    c->me.is_me = fmuType == fmi2ModelExchange;
+#endif
     return c;
 }
 
@@ -190,6 +201,9 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
     if (ms == MODEL_OK && !check_parameters(&c->v, 1, c->msg, sizeof c->msg)) ms = MODEL_ERROR;
     fmi2Status s = report(c, "fmi2ExitInitializationMode", ms);
     if (s == fmi2OK) c->b.mode = ST_STEP;
+#ifdef NATIVE_MODEL_EXCHANGE
+    if (s == fmi2OK && c->me.is_me) me_exit_initialization(c);
+#endif
     return s;
 }
 
@@ -208,6 +222,10 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component c_)
     set_defaults(&c->v);
     c->b.mode = ST_INSTANTIATED;
     c->b.time = 0.0;
+#ifdef NATIVE_MODEL_EXCHANGE
+    c->me.event_mode = 0;
+    c->me.stale = 1;
+#endif
     return fmi2OK;
 }
 
@@ -246,6 +264,9 @@ static int settable(Instance *c, const char *fn, fmi2ValueReference vr, const Na
 
 static fmi2Status prepare_get(Instance *c)
 {
+#ifdef NATIVE_MODEL_EXCHANGE
+    if (c->me.is_me && c->b.mode != ST_INIT) return me_prepare_get(c);
+#endif
     if (c->b.mode != ST_INIT) return fmi2OK;
     c->msg[0] = 0;
     return report(c, "fmi2GetReal", model_initial_outputs(&c->v, c->model, c->msg, sizeof c->msg));
@@ -301,6 +322,9 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c_, const fmi2ValueReference vr
         if (!var || !settable(c, "fmi2SetReal", vr[i], var)) return fmi2Error;
     }
     for (size_t i = 0; i < nvr; i++) c->v.r[vr[i]] = value[i];
+#ifdef NATIVE_MODEL_EXCHANGE
+    if (c->me.is_me) me_after_set_real(c, vr, nvr);
+#endif
     return fmi2OK;
 }
 
@@ -351,6 +375,12 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
 {
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK(c, "fmi2DoStep", FMI2_MODE(ST_STEP) | FMI2_MODE(ST_STEP_FAILED));
+#ifdef NATIVE_MODEL_EXCHANGE
+    if (c->me.is_me) {
+        ERR(c, "fmi2DoStep: %s was instantiated for model exchange, which has no fmi2DoStep", c->b.name);
+        return fmi2Error;
+    }
+#endif
     const double t = currentCommunicationPoint, h = communicationStepSize;
     if (!fmi2_step_arguments_ok(&c->b, t, h)) return fmi2Error;
     /* a refused step leaves no trace: keep a copy to restore */
@@ -447,3 +477,7 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte 
     *FMUstate = st;
     return fmi2OK;
 }
+
+#ifdef NATIVE_MODEL_EXCHANGE
+#include "fmi2_native_me.c" /* the model-exchange functions */
+#endif

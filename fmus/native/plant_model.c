@@ -21,6 +21,9 @@ typedef struct {
     double X[PLANT_CORE_N_STATE]; /* the nonlinear state */
     double limit2;                /* square of the shortest leg length at home */
     int substeps;
+#ifdef NATIVE_MODEL_EXCHANGE
+    double anchor; /* model exchange: the time the base-motion inputs were set (the hold's start) */
+#endif
 } Model;
 
 #define INPUTS(v) (&(v)->r[VR_LEG_FORCE_1])
@@ -118,3 +121,149 @@ ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, si
              t, t + h, sqrt(m->limit2));
     return MODEL_DISCARD;
 }
+
+#ifdef NATIVE_MODEL_EXCHANGE
+#include "fmi2Functions.h"
+
+/* ------------------------------------------------------------------ model exchange
+ * StewartPlatformNativeME (fmi2_native_me.h): the importer integrates the state X (the
+ * variables state[1..12]) with the derivatives of the generated dynamics. The inputs are
+ * held as in the co-simulation step (fmus/INTERFACE.md): leg.force and payload.wrench as
+ * they are set, the base motion as the fourth-order Taylor polynomial of base.pose ..
+ * base.snap about the time they were last set (model_me_inputs_set), evaluated at every
+ * time the importer asks for. An importer that sets the base motion at every time it
+ * evaluates gets that motion (the polynomial at s = 0). */
+
+/* nominal magnitudes of the state (pose [m, rad], twist [m/s, rad/s]): the scale of the
+ * closed-loop isolator's motion (micrometres); the state[i] nominal attributes say the same */
+#define ME_NOMINAL_POSE 1e-6
+#define ME_NOMINAL_TWIST 1e-4
+
+int model_me_nx(void) { return PLANT_CORE_N_STATE; }
+int model_me_nz(void) { return 0; }
+
+static void publish_state(Values *v, const double X[12])
+{
+    memcpy(&v->r[VR_STATE_1], X, 12 * sizeof(double));
+}
+
+void model_me_start(Values *v, void *model, double t)
+{
+    Model *m = (Model *)model;
+    m->anchor = t;
+    publish_state(v, m->X);
+}
+
+void model_me_inputs_set(Values *v, void *model, double t, const fmi2ValueReference vr[], size_t n)
+{
+    (void)v;
+    for (size_t i = 0; i < n; i++)
+        if (vr[i] >= VR_BASE_POSE_1 && vr[i] <= VR_BASE_SNAP_6) {
+            ((Model *)model)->anchor = t;
+            return;
+        }
+}
+
+void model_me_get_states(const Values *v, const void *model, double x[])
+{
+    (void)v;
+    memcpy(x, ((const Model *)model)->X, 12 * sizeof(double));
+}
+
+void model_me_set_states(Values *v, void *model, const double x[])
+{
+    memcpy(((Model *)model)->X, x, 12 * sizeof(double));
+    publish_state(v, x);
+}
+
+void model_me_nominals(const Values *v, double x_nominal[])
+{
+    (void)v;
+    for (int i = 0; i < 12; i++) x_nominal[i] = i < 6 ? ME_NOMINAL_POSE : ME_NOMINAL_TWIST;
+}
+
+/* the base motion at s after the anchor: plant_core.c's taylor(), the same operations */
+static void base_at(const double *motion, double s, double pose[6], double vel[6], double acc[6])
+{
+    const double *p = motion, *w = motion + 6, *a = motion + 12, *j = motion + 18, *q = motion + 24;
+    double s2 = s * s, s3 = s * s * s, s4 = s * s * s * s;
+    double c2 = s2 / 2, c3 = s3 / 6, c4 = s4 / 24;
+    for (int i = 0; i < 6; i++) {
+        pose[i] = p[i] + w[i] * s + a[i] * c2 + j[i] * c3 + q[i] * c4;
+        vel[i] = w[i] + a[i] * s + j[i] * c2 + q[i] * c3;
+        acc[i] = a[i] + j[i] * s + q[i] * c2;
+    }
+}
+
+/* the state and the inputs within the model's domain (StewartPlatform.step's checks) */
+static ModelStatus domain(const Values *v, const Model *m, double t, char *msg, size_t n)
+{
+    const double *u = INPUTS(v);
+    for (int i = 0; i < PLANT_CORE_N_INPUT; i++)
+        if (!isfinite(u[i])) {
+            snprintf(msg, n, "input %s = %s is not finite at t = %.6g s; every input must be a finite number",
+                     VARIABLES[VR_LEG_FORCE_1 + i].name, isnan(u[i]) ? "nan" : u[i] > 0 ? "inf" : "-inf", t);
+            return MODEL_DISCARD;
+        }
+    for (int i = 0; i < 12; i++)
+        if (!isfinite(m->X[i])) {
+            snprintf(msg, n, "state[%d] = %g is not finite at t = %.6g s", i + 1, m->X[i], t);
+            return MODEL_DISCARD;
+        }
+    if (!(m->X[0] * m->X[0] + m->X[1] * m->X[1] + m->X[2] * m->X[2] < m->limit2)) {
+        snprintf(msg, n, "the payload state diverged at t = %.6g s (displacement beyond the shortest leg length, "
+                         "%.3g m); check the inputs' magnitudes and the controller's stability", t, sqrt(m->limit2));
+        return MODEL_DISCARD;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_me_derivatives(Values *v, void *model, double t, double dx[], char *msg, size_t n)
+{
+    Model *m = (Model *)model;
+    const double *u = INPUTS(v);
+    double pose[6], vel[6], acc[6];
+    ModelStatus s = domain(v, m, t, msg, n);
+    if (s != MODEL_OK) return s;
+    base_at(u + 12, t - m->anchor, pose, vel, acc);
+    if (plant_core_derivative(m->X, pose, vel, acc, u, u + 6, PARAMS(v), dx) != PLANT_CORE_OK) {
+        snprintf(msg, n, "the generated dynamics could not be evaluated at t = %.6g s (a singular mass matrix?)", t);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_me_outputs(Values *v, void *model, double t, char *msg, size_t n)
+{
+    Model *m = (Model *)model;
+    const double *u = INPUTS(v);
+    double pose[6], vel[6], acc[6];
+    base_at(u + 12, t - m->anchor, pose, vel, acc);
+    publish_state(v, m->X);
+    if (plant_core_outputs(m->X, pose, vel, acc, u, u + 6, PARAMS(v), OUTPUTS(v)) != PLANT_CORE_OK ||
+        plant_core_derivative(m->X, pose, vel, acc, u, u + 6, PARAMS(v), &v->r[VR_DER_STATE_1]) != PLANT_CORE_OK) {
+        snprintf(msg, n, "the generated dynamics could not be evaluated at t = %.6g s (a singular mass matrix?)", t);
+        return MODEL_ERROR;
+    }
+    return MODEL_OK;
+}
+
+ModelStatus model_me_indicators(Values *v, void *model, double t, double z[], char *msg, size_t n)
+{
+    (void)v; (void)model; (void)t; (void)z; (void)msg; (void)n;
+    return MODEL_OK; /* no event indicators */
+}
+
+ModelStatus model_me_event(Values *v, void *model, double t, fmi2EventInfo *info, char *msg, size_t n)
+{
+    (void)v; (void)model; (void)t; (void)msg; (void)n;
+    info->newDiscreteStatesNeeded = fmi2False; /* no discrete states: nothing changes at an event */
+    return MODEL_OK;
+}
+
+int model_me_step_event(Values *v, void *model, double t)
+{
+    (void)v; (void)model; (void)t;
+    return 0;
+}
+#endif
