@@ -1,0 +1,187 @@
+"""FMI 2.0 model exchange in the master (cosim.model_exchange), on a bouncing ball with every
+kind of event (tests/master/me_fmu/bouncing_ball.c over the native FMI layer).
+
+The ball's motion is piecewise quadratic, which the fourth-order Runge-Kutta method integrates
+exactly: the fixed-step results differ from the analytic ones by the event location alone
+(bisection to 1e-10 s). Stated tolerances: event times 1e-8 s and heights 1e-8 m for the
+fixed-step solver; 1e-6 s and 1e-6 m for CVODE (rtol 1e-10).
+"""
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim import ssp as S
+from cosim.errors import CosimError, FMICallError
+from cosim.instance import FMUInstance
+from cosim.model_exchange import ModelExchangeInstance
+
+sys.path.insert(0, str(Path(__file__).parent / "me_fmu"))
+from build_ball import build_ball  # noqa: E402
+
+pytestmark = pytest.mark.fmu
+
+G, E, H0, KICK_T, KICK_DV, H_MARK, V_MIN = 9.81, 0.8, 1.0, 0.3, 2.0, 0.5, 0.1
+STEP = 0.01
+
+
+@pytest.fixture(scope="module")
+def balls(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ball")
+    return {k: build_ball(out, kinds) for k, kinds in
+            {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}.items()}
+
+
+def analytic(t_end=2.0):
+    """Bounce times, the h_mark crossing and h(t) of the ball (push = 0), in closed form."""
+    pieces = []  # (t0, h0, v0, resting)
+    t, h, v = 0.0, H0, 0.0
+    bounces, kicked = [], False
+    while t < t_end:
+        until = t_end if kicked else KICK_T
+        s = (v + math.sqrt(v * v + 2 * G * h)) / G  # h + v s - g s^2/2 = 0
+        pieces.append((t, h, v))
+        if t + s <= until:
+            t, h, v = t + s, 0.0, -E * (v - G * s)
+            bounces.append(t)
+            if v < V_MIN:
+                pieces.append((t, 0.0, None))
+                break
+            continue
+        s = until - t
+        t, h, v = until, h + v * s - 0.5 * G * s * s, v - G * s + KICK_DV
+        kicked = True
+
+    def height(tq):
+        t0, h0, v0 = max((p for p in pieces if p[0] <= tq), key=lambda p: p[0])
+        if v0 is None:
+            return 0.0
+        s = tq - t0
+        return h0 + v0 * s - 0.5 * G * s * s
+
+    # h_mark: after the kick the ball falls through 0.5 m (h(0.3) = 0.55855 m)
+    t0, h0, v0 = next(p for p in pieces if p[0] == KICK_T)
+    cross = t0 + (v0 + math.sqrt(v0 * v0 + 2 * G * (h0 - H_MARK))) / G
+    return bounces, cross, height
+
+
+def _sim(make_ssp, fmu, stop=2.0, **kw):
+    path = make_ssp({"ball": fmu}, step_size=STEP)
+    return cosim.Simulation(path, stop_time=stop, **kw)
+
+
+def test_analytic_reference_is_self_consistent():
+    bounces, cross, height = analytic()
+    assert 0.3 < cross < bounces[0] and abs(height(cross) - H_MARK) < 1e-12
+    assert all(abs(height(b)) < 1e-12 for b in bounces) and len(bounces) >= 4
+
+
+@pytest.mark.parametrize("solver,tol", [("fixed-step", 1e-8), ("cvode", 1e-6)], ids=["fixed-step", "cvode"])
+def test_event_times_and_heights_match_the_analytic_ball(make_ssp, balls, solver, tol):
+    bounces, cross, height = analytic()
+    settings = {"solver": solver, "substeps": 4, "rtol": 1e-10}
+    with _sim(make_ssp, balls["me"], model_exchange={"ball": settings}) as sim:
+        res = sim.run()
+        inst = sim._instances[0]
+        assert isinstance(inst, ModelExchangeInstance) and inst.native_pointers is False
+        events = list(inst.events)
+    state = [t for t, k in events if k == "state"]
+    assert len(state) == len(bounces), (state, bounces)
+    assert np.max(np.abs(np.array(state) - bounces)) < tol
+    assert [t for t, k in events if k == "time"] == [KICK_T]  # the integrator stops at the time event exactly
+    step = [t for t, k in events if k == "step"]
+    if solver == "fixed-step":  # at the end of the first substep after the crossing
+        assert len(step) == 1 and 0 <= step[0] - cross <= STEP / 4 + 1e-12, (step, cross)
+    else:
+        assert len(step) == 1 and step[0] >= cross
+    # the results at the communication points: heights, the bounce counter, the step event's flag
+    h_exact = np.array([height(t) for t in res["time"]])
+    assert np.max(np.abs(res["ball.h"] - h_exact)) < tol
+    np.testing.assert_array_equal(res["ball.bounces"], [sum(b <= t for b in bounces) for t in res["time"]])
+    assert not res["ball.below"][res["time"] < cross].any() and res["ball.below"][res["time"] > cross + STEP].all()
+
+
+def test_an_fmu_with_both_kinds_runs_as_co_simulation_unless_asked(make_ssp, balls):
+    _, _, height = analytic()
+    with _sim(make_ssp, balls["both"], stop=1.0) as sim:
+        cs = sim.run()
+        assert type(sim._instances[0]) is FMUInstance and sim.model_exchange == {}
+    with _sim(make_ssp, balls["both"], stop=1.0, model_exchange={"ball": True}) as sim:
+        me = sim.run()
+        assert isinstance(sim._instances[0], ModelExchangeInstance)
+    h_exact = np.array([height(t) for t in cs["time"]])
+    assert np.max(np.abs(cs["ball.h"] - h_exact)) < 1e-12  # the exact co-simulation step
+    assert np.max(np.abs(me["ball.h"] - h_exact)) < 1e-8
+
+
+def test_the_ssd_annotation_chooses_model_exchange_and_the_option_overrides_it(tmp_path, balls):
+    structure = S.SystemStructure("t", S.System("t", components=[S.Component("ball", "resources/ball.fmu")]))
+    el = '<sc:ModelExchange xmlns:sc="urn:stewart-cosim:ssp:1" solver="cvode" rtol="1e-9"/>'
+    structure.system.components[0].annotations.append(S.Annotation(S.COSIM_ANNOTATION_TYPE, el))
+    path = S.pack_ssp(tmp_path / "a.ssp", files={"SystemStructure.ssd": S.ssd_to_bytes(structure),
+                                                 "resources/ball.fmu": balls["both"]})
+    with cosim.Simulation(path) as sim:
+        assert sim.model_exchange["ball"].solver == "cvode" and sim.model_exchange["ball"].rtol == 1e-9
+    with cosim.Simulation(path, model_exchange={"ball": {"solver": "fixed-step", "substeps": 3}}) as sim:
+        assert sim.model_exchange["ball"].solver == "fixed-step" and sim.model_exchange["ball"].substeps == 3
+        assert sim.model_exchange["ball"].rtol == 1e-9  # the annotation's, not overridden
+    with cosim.Simulation(path, model_exchange={"ball": False}) as sim:
+        assert sim.model_exchange == {}
+
+
+def test_model_exchange_asked_for_a_co_simulation_only_fmu_is_refused(make_ssp, balls):
+    path = make_ssp({"ball": balls["cs"]}, step_size=STEP)
+    with pytest.raises(CosimError, match=r"component 'ball': model exchange was asked for .*co-simulation only"):
+        cosim.Simulation(path, model_exchange={"ball": {"solver": "cvode"}})
+    with pytest.raises(CosimError, match=r"model_exchange names no component of the system: \['plant'\]"):
+        cosim.Simulation(path, model_exchange={"plant": True})
+    with pytest.raises(CosimError, match=r"unknown model-exchange setting 'solverr'"):
+        cosim.Simulation(make_ssp({"ball": balls["me"]}), model_exchange={"ball": {"solverr": "cvode"}})
+
+
+@pytest.mark.parametrize("solver", ["fixed-step", "cvode"])
+def test_terminate_simulation_is_refused_with_the_results_kept(make_ssp, balls, solver):
+    bounces, _, _ = analytic()
+    sim = _sim(make_ssp, balls["me"], start_values={"ball.terminate_after": 2},
+               model_exchange={"ball": {"solver": solver}})
+    with pytest.raises(FMICallError) as info:
+        sim.run()
+    e = info.value
+    assert e.component == "ball" and "terminateSimulation" in str(e) and "not supported" in str(e)
+    assert e.result["time"][-1] == pytest.approx(math.floor(bounces[1] / STEP) * STEP, abs=1e-12)
+    sim.close()
+
+
+def test_a_discarded_derivative_is_refused_naming_the_feature(make_ssp, balls):
+    sim = _sim(make_ssp, balls["me"], start_values={"ball.discard_after": 0.5})
+    with pytest.raises(FMICallError, match=r"fmi2GetDerivatives returned fmi2Discard at t = 0\.50.*feature not "
+                                           r"supported") as info:
+        sim.run()
+    assert "discard_after = 0.5 s" in "\n".join(info.value.log)
+    assert info.value.result["time"][-1] == pytest.approx(0.5, abs=1e-12)
+    sim.close()
+
+
+def test_chattering_events_are_refused(make_ssp, balls):
+    # no rest speed: the bounces come ever faster (a Zeno ball); at most 20 events per step
+    sim = _sim(make_ssp, balls["me"], start_values={"ball.v_min": 0.0, "ball.e": 0.5},
+               model_exchange={"ball": {"max_events": 20}})
+    with pytest.raises(FMICallError, match=r"more than 20 events in the communication step"):
+        sim.run()
+    sim.close()
+
+
+def test_an_input_is_held_over_the_step(make_ssp, balls):
+    # push = g from t = 0.1 s: the ball keeps the velocity it had (-g * 0.1) and falls linearly
+    with _sim(make_ssp, balls["me"], stop=0.25) as sim:
+        sim.step_until(0.1)
+        sim.set_value("ball.push", G)
+        res = sim.run()
+    late = res["time"] > 0.1 + 1e-9
+    expected = H0 - 0.5 * G * 0.1 ** 2 - G * 0.1 * (res["time"][late] - 0.1)
+    assert np.max(np.abs(res["ball.h"][late] - expected)) < 1e-12
