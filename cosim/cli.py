@@ -395,6 +395,10 @@ def _add_run(sub) -> argparse.ArgumentParser:
                    help="refuse unconnected inputs that have no value set and SSD parameter names that match "
                         "no variable (default: report them and go on; the default system leaves "
                         "plant.payload.wrench and controller.reference unconnected on purpose)")
+    p.add_argument("--model-exchange", action="append", default=[], metavar="COMP[:KEY=VALUE,...]",
+                   help="integrate component COMP as FMI 2.0 model exchange (its FMU must offer it), with "
+                        "settings solver=fixed-step|cvode, substeps=N, rtol=X, event_tolerance=S, max_events=N; "
+                        "over the SSD's annotation; repeatable (cosim.model_exchange)")
     p.add_argument("--verbose", "-v", action="store_true", help="list warnings and the FMUs' log messages")
     p.set_defaults(func=_cmd_run)
     return p
@@ -403,6 +407,23 @@ def _add_run(sub) -> argparse.ArgumentParser:
 SUMMARY_VARIABLES = 6
 PROBE_STEPS = 200
 PROGRESS_AFTER_S = 2.0
+
+
+def _model_exchange_option(specs):
+    """``["plant:solver=cvode,substeps=4", "ball"]`` -> ``{"plant": {...}, "ball": True}``."""
+    out = {}
+    for spec in specs:
+        comp, _, rest = spec.partition(":")
+        if not comp:
+            raise CosimError(f"--model-exchange {spec!r}: give a component name, e.g. plant:solver=cvode")
+        settings = {}
+        for item in filter(None, rest.split(",")):
+            key, eq, value = item.partition("=")
+            if not eq:
+                raise CosimError(f"--model-exchange {spec!r}: {item!r} is not KEY=VALUE (e.g. solver=cvode)")
+            settings[key.strip()] = value.strip()
+        out[comp] = settings or True
+    return out or None
 
 
 def _cmd_run(args) -> int:
@@ -428,7 +449,7 @@ def _cmd_run(args) -> int:
     sim = Simulation(runnable.path, ssd_name=runnable.ssd_name, step_size=args.step, scheme=args.scheme,
                      stop_time=args.stop_time, parameter_set=args.parameter_set or None,
                      start_values=start_values, output=outputs, recorders=recorders, record=False,
-                     strict=args.strict)
+                     strict=args.strict, model_exchange=_model_exchange_option(args.model_exchange))
     stop = args.stop_time if args.stop_time is not None else (sim.stop_time if sim.stop_time is not None else 1.0)
     comps = ", ".join(f"{c.name} ({Path(c.source).name})" for c in sim.structure.system.components)
     _say(f"system      {_rel(runnable.path)}{'  [' + runnable.ssd_name + ']' if runnable.ssd_name else ''}: "

@@ -185,3 +185,20 @@ def test_an_input_is_held_over_the_step(make_ssp, balls):
     late = res["time"] > 0.1 + 1e-9
     expected = H0 - 0.5 * G * 0.1 ** 2 - G * 0.1 * (res["time"][late] - 0.1)
     assert np.max(np.abs(res["ball.h"][late] - expected)) < 1e-12
+
+
+def test_the_command_line_option(make_ssp, balls, tmp_path, capsys):
+    from cosim.cli import _model_exchange_option, main
+
+    assert _model_exchange_option(["ball:solver=cvode,substeps=4", "other"]) == {
+        "ball": {"solver": "cvode", "substeps": "4"}, "other": True}
+    path = make_ssp({"ball": balls["both"]}, step_size=STEP)
+    csv = tmp_path / "ball.csv"
+    assert main(["run", str(path), "--stop-time", "0.5", "--csv", str(csv), "--build-dir", str(tmp_path),
+                 "--model-exchange", "ball:solver=fixed-step,substeps=4"]) == 0
+    rows = np.genfromtxt(csv, delimiter=",", names=True)
+    _, _, height = analytic()
+    assert abs(rows["ballh"][-1] - height(0.5)) < 1e-8
+    assert main(["run", str(path), "--stop-time", "0.1", "--no-csv", "--build-dir", str(tmp_path),
+                 "--model-exchange", "ball:solver=rk45"]) != 0
+    assert "solver 'rk45' is not one of ('fixed-step', 'cvode')" in capsys.readouterr().err
