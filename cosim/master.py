@@ -1,4 +1,4 @@
-"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation FMUs over FMPy.
+"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation (and model-exchange) FMUs over FMPy.
 
 Lifecycle (:class:`Simulation`), in the manner of libcosim's
 ``setup() -> initialize() -> do_step()``:
@@ -48,6 +48,21 @@ common case, the pointer goes straight into the bus and nothing is copied), one
 the bus; the raw ctypes functions are called and their status checked in place. Integer and Boolean
 connections go through a slower path with their own buffers. Observers
 (:mod:`cosim.recording`) see the bus after each step.
+
+Model exchange
+--------------
+FMI 2.0 model-exchange components are integrated by the master over each
+communication step (:mod:`cosim.model_exchange`): a component whose FMU offers model
+exchange only always, one whose FMU offers both kinds only when asked (its SSD
+annotation ``<sc:ModelExchange solver=... substeps=.../>``, or
+``model_exchange={"plant": {...}}``, ``--model-exchange plant:solver=cvode``); otherwise
+co-simulation. Such a component is a
+:class:`~cosim.model_exchange.ModelExchangeInstance`, an adapter with
+:class:`~cosim.instance.FMUInstance`'s interface whose ``functions["fmi2DoStep"]``
+integrates (RK4 substeps by default, or CVODE) with the inputs held as set at t_k and
+time, state, step and input events handled as FMI 2.0 says; its
+``native_pointers = False`` tells a compiled loop that its functions are Python. The
+stepping loops above are the same for both kinds.
 """
 from __future__ import annotations
 

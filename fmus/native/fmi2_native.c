@@ -20,6 +20,10 @@
  * - logging through the host's callback, '%' doubled so that hosts that format the
  *   message and hosts that do not both show it as it is.
  *
+ * Compiled with NATIVE_MODEL_EXCHANGE, the same layer also serves FMI 2.0 model exchange
+ * (fmi2_native_me.h, fmi2_native_me.c, included at the end): the model-exchange plant
+ * StewartPlatformNativeME and the tests' bouncing ball.
+ *
  * What it shares with the Python FMUs' layer (state machine refusals, logging, the doStep
  * checks, status inquiries and the unsupported functions) is in fmus/common/fmi2_base.c.
  *
