@@ -270,8 +270,9 @@ def _add_build(sub) -> argparse.ArgumentParser:
             those whose sources are unchanged (pythonfmu slaves with the project's FMI binary,
             compiled here), pack ssp/ with them into OUT/StewartIsolation.ssp, and validate the
             package (SSP schemas, connections, initialization, FMPy's validation of every FMU).
-            Then build the native FMUs (C only: StewartPlatformNative, LADRCNative, LADRCVendor)
-            that the variant systems ssp/native*.ssd and ssp/vendor_controller.ssd name; without
+            Then build the native FMUs (C only: StewartPlatformNative, LADRCNative, LADRCVendor,
+            and StewartPlatformNativeME, the plant as FMI 2.0 model exchange) that the variant
+            systems ssp/native*.ssd, ssp/vendor_controller.ssd and ssp/me_plant.ssd name; without
             a C compiler they are skipped with a message.
 
             example:

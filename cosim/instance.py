@@ -129,6 +129,10 @@ class FMUInstance:
         The raw ctypes FMI functions (``functions["fmi2DoStep"]`` ...).
     """
 
+    #: ``functions`` are the FMU's own C functions (a compiled loop may call their pointers);
+    #: False for adapters whose functions are Python (cosim.model_exchange)
+    native_pointers = True
+
     def __init__(self, name: str, model_description, unzipdir: str, log_capacity: int = 500):
         self.name = name
         self.model_description = model_description

@@ -32,9 +32,13 @@ STEP = 0.01
 
 @pytest.fixture(scope="module")
 def balls(tmp_path_factory):
+    from fmpy.validation import validate_fmu
+
     out = tmp_path_factory.mktemp("ball")
-    return {k: build_ball(out, kinds) for k, kinds in
-            {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}.items()}
+    fmus = {k: build_ball(out, kinds) for k, kinds in {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}.items()}
+    for fmu in fmus.values():
+        assert validate_fmu(str(fmu)) == [], fmu
+    return fmus
 
 
 def analytic(t_end=2.0):
@@ -202,3 +206,76 @@ def test_the_command_line_option(make_ssp, balls, tmp_path, capsys):
     assert main(["run", str(path), "--stop-time", "0.1", "--no-csv", "--build-dir", str(tmp_path),
                  "--model-exchange", "ball:solver=rk45"]) != 0
     assert "solver 'rk45' is not one of ('fixed-step', 'cvode')" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["me", "cs"])
+def test_a_discrete_input_is_set_in_event_mode(make_ssp, balls, kind):
+    """``hold`` (Boolean input) from 0.1 to 0.2 s: the ball stays at h(0.1), then falls on from there."""
+    with _sim(make_ssp, balls[kind], stop=0.25, model_exchange={"ball": {"substeps": 2}} if kind == "me" else None
+              ) as sim:
+        sim.step_until(0.1)
+        sim.set_value("ball.hold", True)
+        sim.step_until(0.2)
+        sim.set_value("ball.hold", False)
+        res = sim.run()
+        events = list(sim._instances[0].events) if kind == "me" else [(0.1, "input"), (0.2, "input")]
+    inputs = [e for e in events if e[1] == "input"]  # at the FMU's time, t_k to the last bit or so
+    assert len(inputs) == 2 and inputs[0][0] == pytest.approx(0.1, abs=1e-15) and \
+        inputs[1][0] == pytest.approx(0.2, abs=1e-15)
+    t = res["time"]
+    held = (t >= 0.1 - 1e-9) & (t <= 0.2 + 1e-9)
+    h1 = H0 - 0.5 * G * 0.1 ** 2
+    np.testing.assert_allclose(res["ball.h"][held], h1, rtol=0, atol=1e-12)
+    late = t > 0.2 + 1e-9
+    s = t[late] - 0.2
+    np.testing.assert_allclose(res["ball.h"][late], h1 - G * 0.1 * s - 0.5 * G * s * s, rtol=0, atol=1e-12)
+
+
+def test_reset_runs_the_same_again(make_ssp, balls):
+    with _sim(make_ssp, balls["me"], stop=1.0, model_exchange={"ball": {"substeps": 2}}) as sim:
+        first = sim.run().copy()
+        events = list(sim._instances[0].events)
+        sim.reset()
+        second = sim.run()
+        assert sim._instances[0].events == events
+    np.testing.assert_array_equal(first["ball.h"], second["ball.h"])
+
+
+def test_the_native_model_exchange_layer_refuses_calls_out_of_order(balls, tmp_path):
+    """The layer under the ball (and the model-exchange plant): FMI 2.0's modes, with messages."""
+    import ctypes
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Model
+
+    md = read_model_description(str(balls["both"]))
+    messages = []
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=extract(str(balls["both"]), str(tmp_path / "ball")),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="ball")
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2CallbackAllocateMemoryTYPE, \
+        fmi2CallbackFreeMemoryTYPE
+    from fmpy import calloc, free
+
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    raw, c = fmu._functions, fmu.component
+    x = (ctypes.c_double * 2)()
+    assert raw["fmi2GetContinuousStates"](c, x, 2) == 3  # before initialization
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()  # now in event mode
+    assert raw["fmi2SetContinuousStates"](c, x, 2) == 3
+    assert "fmi2SetContinuousStates is not allowed in event mode" in messages[-1]
+    assert raw["fmi2CompletedIntegratorStep"](c, 1, ctypes.byref(ctypes.c_int()), ctypes.byref(ctypes.c_int())) == 3
+    fmu.enterContinuousTimeMode()
+    assert raw["fmi2GetContinuousStates"](c, x, 3) == 3 and "asked for 3 values, but BouncingBall has 2" in messages[-1]
+    assert raw["fmi2GetContinuousStates"](c, x, 2) == 0 and list(x) == [1.0, 0.0]
+    do_step = fmu.dll.fmi2DoStep  # the same binary serves co-simulation
+    do_step.argtypes, do_step.restype = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int], ctypes.c_int
+    assert do_step(c, 0.0, 0.1, 1) == 3 and "instantiated for model exchange" in messages[-1]
+    assert raw["fmi2NewDiscreteStates"](c, None) == 3 and "not allowed in continuous-time mode" in messages[-1]
+    fmu.terminate()
+    fmu.freeInstance()

@@ -237,7 +237,7 @@ def test_build_writes_into_the_working_folder(sides):
         _ok(side, "build")
         assert sorted(p.name for p in (side.cwd / "build" / "fmus").glob("*.fmu")) == \
             ["BaseExcitation.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCVendor.fmu", "StewartPlatform.fmu",
-             "StewartPlatformNative.fmu"]
+             "StewartPlatformNative.fmu", "StewartPlatformNativeME.fmu"]
         assert (side.cwd / "build" / "StewartIsolation.ssp").is_file()
         with zipfile.ZipFile(side.cwd / "build" / "fmus" / "StewartPlatform.fmu") as z:
             names = z.namelist()

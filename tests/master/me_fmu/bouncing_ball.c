@@ -9,13 +9,15 @@
  *   step event    the first completed integrator step with h < h_mark sets `below`
  *   terminate     terminateSimulation at the bounce number terminate_after (0: never)
  *   discard       fmi2GetDerivatives returns fmi2Discard for t > discard_after
+ *   hold          a discrete Boolean input: while true the ball stays where it is
  *
  * Co-simulation (the same binary): doStep moves the ball exactly (the motion is piecewise
  * quadratic), bounce and kick at their exact times; `below` at the end of a step.
  *
  * Variables (value references): 0 h, 1 v (outputs and states), 2 g, 3 e, 4 h0, 5 v0,
  * 6 kick.time, 7 kick.dv, 8 h_mark, 9 v_min, 10 discard_after, 11 terminate_after (Integer),
- * 12 bounces (Integer output), 13 below (Boolean output), 14 push (input), 15 der(h), 16 der(v).
+ * 12 bounces (Integer output), 13 below (Boolean output), 14 push (input), 15 der(h), 16 der(v),
+ * 17 hold (Boolean input).
  */
 #include <math.h>
 #include <stdio.h>
@@ -47,8 +49,9 @@ static void publish(Values *v, const Model *m)
 {
     v->r[VR_H] = m->h;
     v->r[VR_V] = m->v;
-    v->r[VR_DER_H] = m->resting ? 0.0 : m->v;
-    v->r[VR_DER_V] = m->resting ? 0.0 : -P(v, G) + v->r[VR_PUSH];
+    const int still = m->resting || v->i[VR_HOLD];
+    v->r[VR_DER_H] = still ? 0.0 : m->v;
+    v->r[VR_DER_V] = still ? 0.0 : -P(v, G) + v->r[VR_PUSH];
 }
 
 ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n)
@@ -92,6 +95,14 @@ ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, si
     Model *m = (Model *)model;
     const double a = -P(v, G) + v->r[VR_PUSH], t_end = t + h;
     (void)msg; (void)n;
+    if (v->i[VR_HOLD]) { /* held: only the kick */
+        if (!m->kicked && P(v, KICK_TIME) > t && P(v, KICK_TIME) <= t_end) {
+            m->v += P(v, KICK_DV);
+            m->kicked = 1;
+        }
+        publish(v, m);
+        return MODEL_OK;
+    }
     while (t < t_end) {
         double until = t_end;
         if (!m->kicked && P(v, KICK_TIME) > t && P(v, KICK_TIME) <= t_end) until = P(v, KICK_TIME);
@@ -163,8 +174,9 @@ ModelStatus model_me_derivatives(Values *v, void *model, double t, double dx[], 
                  P(v, DISCARD_AFTER));
         return MODEL_DISCARD;
     }
-    dx[0] = m->resting ? 0.0 : m->v;
-    dx[1] = m->resting ? 0.0 : -P(v, G) + v->r[VR_PUSH];
+    const int still = m->resting || v->i[VR_HOLD];
+    dx[0] = still ? 0.0 : m->v;
+    dx[1] = still ? 0.0 : -P(v, G) + v->r[VR_PUSH];
     return MODEL_OK;
 }
 
@@ -178,8 +190,8 @@ ModelStatus model_me_outputs(Values *v, void *model, double t, char *msg, size_t
 ModelStatus model_me_indicators(Values *v, void *model, double t, double z[], char *msg, size_t n)
 {
     const Model *m = (const Model *)model;
-    (void)v; (void)t; (void)msg; (void)n;
-    z[0] = m->resting ? 1.0 : m->h; /* a resting ball has no more bounces */
+    (void)t; (void)msg; (void)n;
+    z[0] = m->resting || v->i[VR_HOLD] ? 1.0 : m->h; /* a resting or held ball does not bounce */
     return MODEL_OK;
 }
 

@@ -34,6 +34,7 @@ VARIABLES = [
     ("push", "input", "continuous", "Real", "0.0", "m/s2", "extra upward acceleration"),
     ("der(h)", "local", "continuous", "Real", None, "m/s", "der(h)"),
     ("der(v)", "local", "continuous", "Real", None, "m/s2", "der(v)"),
+    ("hold", "input", "discrete", "Boolean", "false", None, "hold the ball where it is (set in event mode)"),
 ]
 UNITS = {"m": {"m": "1"}, "m/s": {"m": "1", "s": "-1"}, "m/s2": {"m": "1", "s": "-2"}, "s": {"s": "1"}}
 
