@@ -343,8 +343,8 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     fmu = out_dir / f"{name}.fmu"
     files = {"modelDescription.xml": _xml(root),
              f"binaries/{_platform_dir()}/{name}{'.dylib' if sys.platform == 'darwin' else '.so'}": lib.read_bytes()}
-    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated + [work / "native_vars.h",
-                                                                                         work / "platform_params.h"]:
+    for f in (c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated
+              + [work / "native_vars.h", work / "platform_params.h"]):
         files[f"sources/{f.name}"] = f.read_bytes()
     files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c], src.defines).encode()
     tmp = fmu.with_suffix(".fmu.tmp")
