@@ -144,6 +144,8 @@ def test_model_exchange_asked_for_a_co_simulation_only_fmu_is_refused(make_ssp, 
         cosim.Simulation(path, model_exchange={"ball": {"solver": "cvode"}})
     with pytest.raises(CosimError, match=r"model_exchange names no component of the system: \['plant'\]"):
         cosim.Simulation(path, model_exchange={"plant": True})
+    with pytest.raises(CosimError, match=r"component 'ball': co-simulation was asked for .* model exchange only"):
+        cosim.Simulation(make_ssp({"ball": balls["me"]}), model_exchange={"ball": False})
     with pytest.raises(CosimError, match=r"unknown model-exchange setting 'solverr'"):
         cosim.Simulation(make_ssp({"ball": balls["me"]}), model_exchange={"ball": {"solverr": "cvode"}})
 

@@ -46,6 +46,17 @@ def test_the_model_exchange_plant_gives_the_co_simulation_plants_numbers(build_d
     assert max(worst.values()) <= tol, worst
 
 
+def test_jacobi_too(build_dir):
+    """The adapter under the Jacobi loop: the same agreement (2 s default experiment: 5.7e-13 measured)."""
+    names = POSE + FORCE + ESTIMATE
+    runs = []
+    for ssd in ("native_plant.ssd", "me_plant.ssd"):
+        r = runnable_ssp(SSP_SOURCE / ssd, build_dir=build_dir)
+        res = cosim.simulate_ssp(r.path, stop_time=0.5, ssd_name=r.ssd_name, output=names, scheme="jacobi")
+        runs.append({n: res[n] for n in names})
+    assert max(_worst(*runs).values()) <= 1e-12
+
+
 def test_more_substeps_move_the_model_exchange_plant_off_the_one_substep_results(build_dir):
     """The substeps are the master's: 4 RK4 substeps differ from the 1-substep plant by its RK4 error."""
     cs = _run(build_dir, "native_plant.ssd", "sine_60.6", 0.2)
