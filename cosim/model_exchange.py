@@ -573,10 +573,11 @@ class ModelExchangeInstance(FMUInstance):
             s_end = s + dt
             t_cur, t_end = t + s, t + s_end
             while True:
-                t_target = t_end
-                timed = self._next_event is not None and t_cur < self._next_event <= t_end + 1e-12 * max(1.0, abs(t))
-                if timed:
-                    t_target = min(self._next_event, t_end)
+                if self._time_event_due(t_cur):  # due now (at a communication point a step ended a hair before)
+                    x = self._handle_event(t_cur, x, "time", events)
+                    events += 1
+                    self._z[:] = self._at(t_cur, x)
+                timed, t_target = self._time_event_before(t_cur, t_end)
                 if t_cur == t + s and t_target == t_end:  # a whole substep
                     x_new = self._rk4_substep(t, s, dt, x)
                 else:
@@ -613,7 +614,7 @@ class ModelExchangeInstance(FMUInstance):
                         x = self._handle_event(t_cur, x, "step", events)
                         events += 1
                         self._z[:] = self._at(t_cur, x)
-                if timed and t_cur == self._next_event:
+                if timed:  # the piece ended at the time event
                     x = self._handle_event(t_cur, x, "time", events)
                     events += 1
                     self._z[:] = self._at(t_cur, x)
@@ -621,6 +622,21 @@ class ModelExchangeInstance(FMUInstance):
                     break
             s = s_end
         return x
+
+    def _eps(self, t: float) -> float:
+        """Times closer than this are one instant (a few units of roundoff of t)."""
+        return 4e-16 * max(1.0, abs(t))
+
+    def _time_event_due(self, t: float) -> bool:
+        return self._next_event is not None and self._next_event <= t + self._eps(t)
+
+    def _time_event_before(self, t: float, t_end: float):
+        """(a time event ends this piece, where the piece ends): at the event, or at t_end for an
+        event within roundoff of t_end (handled there)."""
+        nxt = self._next_event
+        if nxt is None or nxt > t_end + self._eps(t_end):
+            return False, t_end
+        return True, (nxt if nxt < t_end - self._eps(t_end) else t_end)
 
     def _rk4_substep(self, t: float, s: float, dt: float, x: np.ndarray) -> np.ndarray:
         """A whole substep: the base times t + s, t + (s + dt/2), t + (s + dt), as plant_core_step has them."""
@@ -679,10 +695,11 @@ class ModelExchangeInstance(FMUInstance):
         t_end = t + h
         t_cur = t
         while t_cur < t_end:
-            t_next = t_end
-            timed = self._next_event is not None and t_cur < self._next_event <= t_end
-            if timed:
-                t_next = self._next_event
+            if self._time_event_due(t_cur):
+                x = self._handle_event(t_cur, x, "time", events)
+                events += 1
+                self._solver.reset(t_cur)
+            timed, t_next = self._time_event_before(t_cur, t_end)
             try:
                 root, _, t_ret = self._solver.step(t_cur, t_next)
             except RuntimeError as e:
@@ -708,7 +725,6 @@ class ModelExchangeInstance(FMUInstance):
                 x = self._handle_event(t_cur, x, "state", events)
                 events, handled = events + 1, True
             elif timed and t_cur >= t_next:
-                t_cur = t_next
                 x = self._handle_event(t_cur, x, "time", events)
                 events, handled = events + 1, True
             if handled:

@@ -281,3 +281,16 @@ def test_the_native_model_exchange_layer_refuses_calls_out_of_order(balls, tmp_p
     assert raw["fmi2NewDiscreteStates"](c, None) == 3 and "not allowed in continuous-time mode" in messages[-1]
     fmu.terminate()
     fmu.freeInstance()
+
+
+@pytest.mark.parametrize("solver", ["fixed-step", "cvode"])
+@pytest.mark.parametrize("step,kick", [(0.1, 0.3), (0.1, 0.7), (0.003, 0.3), (1e-3, 0.6)],
+                         ids=["0.1-0.3", "0.1-0.7", "0.003-0.3", "0.001-0.6"])
+def test_a_time_event_on_or_off_the_grid_is_handled_once_at_its_time(make_ssp, balls, solver, step, kick):
+    """Three steps of 0.1 s end at 0.30000000000000004: a kick at 0.3 is still handled there, once."""
+    path = make_ssp({"ball": balls["me"]}, step_size=step)
+    with cosim.Simulation(path, stop_time=1.0, start_values={"ball.kick.time": kick},
+                          model_exchange={"ball": {"solver": solver, "substeps": 3}}) as sim:
+        sim.run()
+        timed = [t for t, k in sim._instances[0].events if k == "time"]
+    assert len(timed) == 1 and timed[0] == pytest.approx(kick, abs=1e-15)
