@@ -81,7 +81,6 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
-import logging
 import math
 from ctypes import POINTER, byref, c_double
 from dataclasses import dataclass
@@ -94,8 +93,6 @@ from .instance import INSTANTIATED, STEPPING, FMUInstance, _callbacks, _ENV_IDS,
 
 __all__ = ["ModelExchangeSettings", "ModelExchangeInstance", "SOLVERS", "component_settings",
            "settings_from_annotation", "parse_settings"]
-
-_log = logging.getLogger("cosim.model_exchange")
 
 SOLVERS = ("fixed-step", "cvode")
 #: element of the org.stewart-cosim component annotation that asks for model exchange
@@ -584,7 +581,7 @@ class ModelExchangeInstance(FMUInstance):
                     x_new = self._rk4(t_cur, x, t_target - t_cur)
                 z_new = self._at(t_target, x_new)
                 if self.nz and self._crossed(self._z, z_new):
-                    lo, hi, x_hi, z_hi = t_cur, t_target, x_new, z_new
+                    lo, hi, x_hi = t_cur, t_target, x_new
                     while hi - lo > tol:
                         mid = lo + 0.5 * (hi - lo)
                         if mid <= lo or mid >= hi:
@@ -592,7 +589,7 @@ class ModelExchangeInstance(FMUInstance):
                         x_mid = self._rk4(t_cur, x, mid - t_cur)
                         z_mid = self._at(mid, x_mid)
                         if self._crossed(self._z, z_mid):
-                            hi, x_hi, z_hi = mid, x_mid, z_mid
+                            hi, x_hi = mid, x_mid
                         else:
                             lo = mid
                     x = self._handle_event(hi, x_hi, "state", events)

@@ -32,6 +32,10 @@ The master reads its own annotation, ``type="org.stewart-cosim"``, from the
       </sc:MasterAlgorithm>
     </ssc:Annotation>
 
+A component's own ``org.stewart-cosim`` annotation, ``<sc:ModelExchange solver="cvode"/>``,
+asks for that component to be integrated by the master as FMI 2.0 model exchange
+(:mod:`cosim.model_exchange`).
+
 When it is absent, the step size is taken from OSP's
 ``com.opensimulationplatform`` (``osp:FixedStepAlgorithm/@baseStepSize``) or
 OMSimulator's ``org.openmodelica`` (``oms:FixedStepMaster/@stepSize``) annotation
