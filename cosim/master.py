@@ -1,4 +1,4 @@
-"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation FMUs over FMPy.
+"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation (and model-exchange) FMUs over FMPy.
 
 Lifecycle (:class:`Simulation`), in the manner of libcosim's
 ``setup() -> initialize() -> do_step()``:
@@ -63,6 +63,21 @@ rows the observers asked for (rows at the steps that are multiples of their
 so the results are the same bits; ``Simulation(kernel=False)`` or
 ``STEWART_COSIM_KERNEL=0`` keep the Python loop, which also runs when no C compiler is
 found (:attr:`Simulation.kernel_refusal` says why).
+
+Model exchange
+--------------
+FMI 2.0 model-exchange components are integrated by the master over each
+communication step (:mod:`cosim.model_exchange`): a component whose FMU offers model
+exchange only always, one whose FMU offers both kinds only when asked (its SSD
+annotation ``<sc:ModelExchange solver=... substeps=.../>``, or
+``model_exchange={"plant": {...}}``, ``--model-exchange plant:solver=cvode``); otherwise
+co-simulation. Such a component is a
+:class:`~cosim.model_exchange.ModelExchangeInstance`, an adapter with
+:class:`~cosim.instance.FMUInstance`'s interface whose ``functions["fmi2DoStep"]``
+integrates (RK4 substeps by default, or CVODE) with the inputs held as set at t_k and
+time, state, step and input events handled as FMI 2.0 says; its
+``native_pointers = False`` tells a compiled loop that its functions are Python. The
+stepping loops above are the same for both kinds.
 """
 from __future__ import annotations
 
@@ -86,6 +101,7 @@ from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBi
                      UnknownVariableError)
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
+from .model_exchange import ModelExchangeInstance, component_settings
 from .parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
 from .recording import BusLayout, MemoryRecorder, Observer
 from .ssp import FMU_MIME_TYPE, SSPPackage, SystemStructure, binding_assignments, load_parameter_sets, read_ssd
@@ -202,6 +218,13 @@ class Simulation:
         compiler (the proxy is compiled on first use into ``build/.proxy``). Default:
         the SSD's ``sc:OutOfProcess`` annotation elements (:mod:`cosim.ssp`), else
         none; an empty list overrides the SSD.
+    model_exchange : dict, optional
+        ``{component: settings}``: run these components as FMI 2.0 model exchange, the
+        master integrating them (:mod:`cosim.model_exchange`); settings is a dict
+        (``{"solver": "cvode", "substeps": 4, "rtol": 1e-8, ...}``, over the component's
+        SSD annotation), True (the annotation's or the defaults) or False (co-simulation
+        for an FMU that offers both, whatever the annotation says). Components whose FMU
+        offers model exchange only are integrated in any case.
 
     Attributes
     ----------
@@ -218,6 +241,8 @@ class Simulation:
         keeps its start value (or the value set for it).
     warnings : list of str
         Unconnected inputs without a set value, ignored SSD binding names.
+    model_exchange : dict
+        ``{component: ModelExchangeSettings}`` of the components the master integrates.
 
     Examples
     --------
@@ -235,7 +260,9 @@ class Simulation:
                  output: Optional[Sequence[str]] = None, recorders: Sequence[Observer] = (),
                  record: bool = True, decimation: int = 1, strict: bool = False,
                  ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
-                 kernel: Optional[bool] = None, out_of_process=None):
+                 kernel: Optional[bool] = None, out_of_process=None,
+                 model_exchange: Optional[Mapping[str, Any]] = None):
+        self._model_exchange_option = dict(model_exchange or {})
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
@@ -311,11 +338,23 @@ class Simulation:
             except Exception as e:
                 raise CosimError(f"component {comp.name!r}: cannot read the model description of "
                                  f"{comp.source}: {e}") from e
-            if md.fmiVersion != "2.0" or md.coSimulation is None:
+            if md.fmiVersion != "2.0" or (md.coSimulation is None and md.modelExchange is None):
                 raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
-                                 f"{'without' if md.coSimulation is None else 'with'} co-simulation; "
-                                 "this master runs FMI 2.0 co-simulation FMUs")
+                                 f"{'with' if md.coSimulation is not None else 'without'} co-simulation and "
+                                 f"{'with' if md.modelExchange is not None else 'without'} model exchange; "
+                                 "this master runs FMI 2.0 co-simulation and model-exchange FMUs")
             self.model_descriptions[comp.name] = md
+        # which components the master integrates (FMI 2.0 model exchange), and how (cosim.model_exchange)
+        unknown = sorted(set(self._model_exchange_option) - set(self.component_names))
+        if unknown:
+            raise CosimError(f"model_exchange names no component of the system: {unknown}; components: "
+                             f"{self.component_names}")
+        self.model_exchange = {}
+        for comp in system.components:
+            me = component_settings(comp, self.model_descriptions[comp.name],
+                                    self._model_exchange_option.get(comp.name))
+            if me is not None:
+                self.model_exchange[comp.name] = me
 
         self.links, problems = resolve_connections(self.structure, self.model_descriptions)
         if problems:
@@ -342,6 +381,11 @@ class Simulation:
         from .proxy import build_proxy, normalize_out_of_process, prepare_out_of_process
 
         timeouts = normalize_out_of_process(spec, self.component_names, what)
+        both = [c for c in timeouts if c in self.model_exchange]
+        if both:
+            raise CosimError(f"component {both[0]!r} is asked to run out of process and as model exchange; the "
+                             "proxy carries co-simulation FMUs only: drop it from out_of_process or run it as "
+                             "co-simulation")
         self.out_of_process = list(timeouts)
         self._instance_dirs = {}
         binaries = build_proxy() if timeouts else None
@@ -640,6 +684,10 @@ class Simulation:
                 self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
                                                self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
                                                self._log_capacity, out_of_process=c.name in self._instance_dirs)
+                                   if c.name not in self.model_exchange else
+                                   ModelExchangeInstance(c.name, self.model_descriptions[c.name],
+                                                         self._unzipdirs[c.source], self._log_capacity,
+                                                         self.model_exchange[c.name])
                                    for c in self.structure.system.components]
                 self._build_layout()
                 for inst in self._instances:
@@ -1151,7 +1199,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
                  start_values: Optional[Mapping[str, Any]] = None, output: Optional[Sequence[str]] = None,
                  start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
                  order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
-                 ssd_name: Optional[str] = None, out_of_process=None) -> np.ndarray:
+                 ssd_name: Optional[str] = None, out_of_process=None,
+                 model_exchange: Optional[Mapping[str, Any]] = None) -> np.ndarray:
     """Simulate an SSP system and return the results (FMPy-style).
 
     Parameters
@@ -1186,6 +1235,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
         A non-default SSD of the package.
     out_of_process : sequence of str or dict, optional
         Components to run in child processes of their own (see :class:`Simulation`).
+    model_exchange : dict, optional
+        Components to run as FMI 2.0 model exchange, and how (see :class:`Simulation`).
 
     Returns
     -------
@@ -1214,7 +1265,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
                      stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
                      recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
-                     progress=progress, out_of_process=out_of_process)
+                     progress=progress, out_of_process=out_of_process, model_exchange=model_exchange)
     try:
         return sim.run()
     finally:
