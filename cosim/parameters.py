@@ -106,15 +106,18 @@ def convert_value(value: Any, target_type: str, source_type: Optional[str] = Non
             raise ValueError("a Boolean value cannot set a Real variable")
         if not isinstance(value, numbers.Real):
             raise ValueError(f"{value!r} is not a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an int beyond the double range
+            raise ValueError(f"{_short(value)} is too large for a Real (a double: |x| < 1.8e308)") from None
     if target_type in ("Integer", "Enumeration"):
         if is_bool or source_type == "Boolean":
             raise ValueError(f"a Boolean value cannot set an {target_type} variable")
         if isinstance(value, numbers.Integral):
-            return int(value)
+            return _int32(int(value), target_type)
         if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-            return int(value)
-        raise ValueError(f"{value!r} is not an integer")
+            return _int32(int(value), target_type)
+        raise ValueError(f"{_short(value)} is not an integer")
     if target_type == "Boolean":
         if isinstance(value, bool) or getattr(getattr(value, "dtype", None), "kind", None) == "b":
             return bool(value)
@@ -126,6 +129,24 @@ def convert_value(value: Any, target_type: str, source_type: Optional[str] = Non
             raise ValueError(f"{value!r} is not a string")
         return value
     raise ValueError(f"variables of type {target_type} cannot be set")
+
+
+#: the range of FMI 2.0's fmi2Integer (a C int)
+INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
+
+
+def _int32(value: int, target_type: str) -> int:
+    """``value`` if an fmi2Integer holds it (ctypes would wrap it silently), else ValueError."""
+    if not INT32_MIN <= value <= INT32_MAX:
+        raise ValueError(f"{_short(value)} is outside the 32-bit range of an FMI {target_type} "
+                         f"({INT32_MIN} .. {INT32_MAX})")
+    return value
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, shortened for messages (a 400-digit number stays readable)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
 
 
 def _parse_int(s: str) -> int:
