@@ -50,6 +50,7 @@ import numbers
 import os
 import posixpath
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -489,20 +490,25 @@ class SSPPackage:
     def members(self) -> List[str]:
         """Every file in the package, as posix paths relative to its root."""
         if self.is_archive:
-            with zipfile.ZipFile(self.path) as zf:
-                return [n for n in zf.namelist() if not n.endswith("/")]
+            try:
+                with zipfile.ZipFile(self.path) as zf:
+                    return [n for n in zf.namelist() if not n.endswith("/")]
+            except zipfile.BadZipFile as e:
+                raise SSPError(f"not a readable zip archive ({e})", file=str(self.path)) from None
         return sorted(f.relative_to(self.path).as_posix() for f in self.path.rglob("*") if f.is_file())
 
     def exists(self, member: str) -> bool:
         """True if the package holds that file."""
         member = _normalize_member(member)
         if self.is_archive:
-            with zipfile.ZipFile(self.path) as zf:
-                try:
-                    zf.getinfo(member)
-                    return True
-                except KeyError:
-                    return False
+            try:
+                with zipfile.ZipFile(self.path) as zf:
+                    try:
+                        return not zf.getinfo(member).is_dir()
+                    except KeyError:
+                        return False
+            except zipfile.BadZipFile as e:
+                raise SSPError(f"not a readable zip archive ({e})", file=str(self.path)) from None
         return (self.path / member).is_file()
 
     def read_bytes(self, member: str) -> bytes:
@@ -513,8 +519,11 @@ class SSPPackage:
                 with zipfile.ZipFile(self.path) as zf:
                     return zf.read(member)
             return (self.path / member).read_bytes()
-        except (KeyError, FileNotFoundError):
+        except (KeyError, FileNotFoundError, IsADirectoryError):
             raise SSPError(f"the package has no file {member!r}", file=str(self.path)) from None
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as e:  # damaged or exotic archive
+            raise SSPError(f"cannot read {member!r} from the archive ({type(e).__name__}: {e}); the .ssp is damaged "
+                           "or uses a compression zipfile cannot read: pack it again", file=str(self.path)) from None
 
     def local_path(self, member: str, scratch_dir: Union[str, os.PathLike]) -> Path:
         """A filesystem path to a member: the file itself for folders, else extracted into ``scratch_dir``."""
@@ -549,15 +558,41 @@ def _parse_xml(data: bytes, origin: str) -> etree._Element:
         raise SSPError(f"not well-formed XML: {e.msg}", file=origin, line=e.lineno) from None
 
 
-def _float(el: etree._Element, attr: str, origin: str, default=None) -> Optional[float]:
+def _float(el: etree._Element, attr: str, origin: str, default=None, finite: bool = False,
+           positive: bool = False) -> Optional[float]:
     v = el.get(attr)
     if v is None:
         return default
     try:
-        return float(v)
+        x = float(v)
     except ValueError:
         raise SSPError(f"attribute {attr}={v!r} is not a number", file=origin, element=_pretty_tag(el.tag),
                        line=el.sourceline) from None
+    if (finite or positive) and not math.isfinite(x):
+        raise SSPError(f"attribute {attr}={v!r} must be a finite number", file=origin, element=_pretty_tag(el.tag),
+                       line=el.sourceline)
+    if positive and not x > 0:
+        raise SSPError(f"attribute {attr}={v!r} must be > 0", file=origin, element=_pretty_tag(el.tag),
+                       line=el.sourceline)
+    return x
+
+
+def _int(el: etree._Element, attr: str, origin: str) -> int:
+    v = el.get(attr)
+    try:
+        return int(v)
+    except ValueError:
+        raise SSPError(f"attribute {attr}={v!r} is not an integer", file=origin, element=_pretty_tag(el.tag),
+                       line=el.sourceline) from None
+
+
+def _name(el: etree._Element, origin: str, what: str, attr: str = "name") -> str:
+    """A required, non-empty name attribute."""
+    v = el.get(attr)
+    if not v:
+        raise SSPError(f"{what} has {'an empty' if v == '' else 'no'} {attr} attribute; SSP requires one",
+                       file=origin, element=_pretty_tag(el.tag), line=el.sourceline)
+    return v
 
 
 def _pretty_tag(tag: str) -> str:
@@ -583,19 +618,20 @@ def _read_annotations(parent: etree._Element, prefix: str) -> List[Annotation]:
     return out
 
 
-def _read_units(parent: etree._Element, prefix: str) -> List[Unit]:
+def _read_units(parent: etree._Element, prefix: str, origin: str) -> List[Unit]:
     units = []
     for u in parent.findall(f"{prefix}:Units/ssc:Unit", NS):
+        name = _name(u, origin, "a unit")
         bu = u.find("ssc:BaseUnit", NS)
         kw: Dict[str, Any] = {}
         if bu is not None:
             for b in _BASE_UNITS:
                 if bu.get(b) is not None:
-                    kw[b] = int(bu.get(b))
+                    kw[b] = _int(bu, b, origin)
             for b in ("factor", "offset"):
                 if bu.get(b) is not None:
-                    kw[b] = float(bu.get(b))
-        units.append(Unit(name=u.get("name"), **kw))
+                    kw[b] = _float(bu, b, origin, finite=True)
+        units.append(Unit(name=name, **kw))
     return units
 
 
@@ -606,7 +642,10 @@ def _parse_value(type_: str, text: Optional[str], origin: str, el: etree._Elemen
         if type_ == "Real":
             return float(text)
         if type_ == "Integer":
-            return int(text)
+            value = int(text)
+            if not -2 ** 31 <= value < 2 ** 31:
+                raise OverflowError(text)
+            return value
         if type_ == "Boolean":
             t = text.strip().lower()
             if t in ("true", "1"):
@@ -615,6 +654,9 @@ def _parse_value(type_: str, text: Optional[str], origin: str, el: etree._Elemen
                 return False
             raise ValueError(text)
         return text
+    except OverflowError:
+        raise SSPError(f"value {text!r} is outside the 32-bit range of an Integer (-2147483648 .. 2147483647)",
+                       file=origin, element=_pretty_tag(el.tag), line=el.sourceline) from None
     except ValueError:
         raise SSPError(f"value {text!r} is not a valid {type_}", file=origin, element=_pretty_tag(el.tag),
                        line=el.sourceline) from None
@@ -627,7 +669,7 @@ def _parameter_set_from_element(root: etree._Element, origin: str) -> ParameterS
     ps = ParameterSet(name=root.get("name", ""), version=root.get("version", "1.0"),
                       description=root.get("description"), origin=origin)
     for p in root.findall("ssv:Parameters/ssv:Parameter", NS):
-        name = p.get("name")
+        name = _name(p, origin, "a parameter")
         for t in VALUE_TYPES:
             v = p.find(f"ssv:{t}", NS)
             if v is not None:
@@ -638,7 +680,7 @@ def _parameter_set_from_element(root: etree._Element, origin: str) -> ParameterS
         else:
             raise SSPError(f"parameter {name!r} has no value element", file=origin, element="ssv:Parameter",
                            line=p.sourceline)
-    ps.units = _read_units(root, "ssv")
+    ps.units = _read_units(root, "ssv", origin)
     ps.annotations = _read_annotations(root, "ssv")
     return ps
 
@@ -676,7 +718,7 @@ def _read_connectors(parent: etree._Element, origin: str) -> List[Connector]:
         if kind not in CONNECTOR_KINDS:
             raise SSPError(f"connector {c.get('name')!r} has kind {kind!r}; expected one of {CONNECTOR_KINDS}",
                            file=origin, element="ssd:Connector", line=c.sourceline)
-        conn = Connector(name=c.get("name"), kind=kind, description=c.get("description"))
+        conn = Connector(name=_name(c, origin, "a connector"), kind=kind, description=c.get("description"))
         for t in VALUE_TYPES:
             te = c.find(f"ssc:{t}", NS)
             if te is not None:
@@ -713,8 +755,13 @@ def _read_bindings(parent: etree._Element, origin: str, package: Optional[SSPPac
                                element="ssd:ParameterValues", line=values.sourceline)
             pb.parameter_set = _parameter_set_from_element(sets[0], f"{origin} (inline, line {values.sourceline})")
         elif pb.source is not None and package is not None:
-            member = _binding_member(pb, component_source)
-            pb.parameter_set = read_ssv(package.read_bytes(member), origin=package.describe(member))
+            try:
+                member = _binding_member(pb, component_source)
+                data = package.read_bytes(member)
+            except SSPError as e:
+                raise SSPError(f"parameter binding source {pb.source!r}: {e}", file=origin,
+                               element="ssd:ParameterBinding", line=b.sourceline) from None
+            pb.parameter_set = read_ssv(data, origin=package.describe(member))
         pb.annotations = _read_annotations(b, "ssd")
         out.append(pb)
     return out
@@ -786,7 +833,8 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
                                element="ssd:SignalDictionaryReference", line=e.sourceline)
             if e.tag != _q("ssd", "Component"):
                 continue
-            comp = Component(name=e.get("name"), source=e.get("source"), type=e.get("type", FMU_MIME_TYPE),
+            comp = Component(name=_name(e, origin, "a component"), source=e.get("source"),
+                             type=e.get("type", FMU_MIME_TYPE),
                              implementation=e.get("implementation", "any"), description=e.get("description"))
             if comp.source is None:
                 raise SSPError(f"component {comp.name!r} has no source", file=origin, element="ssd:Component",
@@ -800,8 +848,9 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
     if dupes:
         raise SSPError(f"component names must be unique; duplicated: {dupes}", file=origin, element="ssd:Elements")
     for c in sys_el.findall("ssd:Connections/ssd:Connection", NS):
-        conn = Connection(start_element=c.get("startElement"), start_connector=c.get("startConnector"),
-                          end_element=c.get("endElement"), end_connector=c.get("endConnector"),
+        conn = Connection(start_element=c.get("startElement"),
+                          start_connector=_name(c, origin, "a connection", "startConnector"),
+                          end_element=c.get("endElement"), end_connector=_name(c, origin, "a connection", "endConnector"),
                           suppress_unit_conversion=c.get("suppressUnitConversion", "false").lower() in ("true", "1"),
                           description=c.get("description"))
         lt = c.find("ssc:LinearTransformation", NS)
@@ -824,11 +873,11 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
     structure = SystemStructure(name=root.get("name", ""), system=system, version=root.get("version", "1.0"),
                                 description=root.get("description"), generation_tool=root.get("generationTool"),
                                 origin=origin)
-    structure.units = _read_units(root, "ssd")
+    structure.units = _read_units(root, "ssd", origin)
     de = root.find("ssd:DefaultExperiment", NS)
     if de is not None:
-        structure.default_experiment = DefaultExperiment(start_time=_float(de, "startTime", origin),
-                                                         stop_time=_float(de, "stopTime", origin),
+        structure.default_experiment = DefaultExperiment(start_time=_float(de, "startTime", origin, finite=True),
+                                                         stop_time=_float(de, "stopTime", origin, finite=True),
                                                          annotations=_read_annotations(de, "ssd"))
     structure.annotations = _read_annotations(root, "ssd")
     return structure
@@ -849,16 +898,16 @@ def _read_master_settings(structure: SystemStructure) -> MasterSettings:
             if el.tag != f"{{{COSIM_NS}}}MasterAlgorithm":
                 raise SSPError(f"annotation {COSIM_ANNOTATION_TYPE} must hold a MasterAlgorithm element "
                                f"in namespace {COSIM_NS}", file=origin, element="ssc:Annotation")
-            settings.step_size = _float(el, "stepSize", origin)
+            settings.step_size = _float(el, "stepSize", origin, positive=True)
             settings.step_size_source = COSIM_ANNOTATION_TYPE if settings.step_size is not None else None
             settings.scheme = el.get("scheme")
             steps = el.findall(f"{{{COSIM_NS}}}Step")
             settings.order = [s.get("component") for s in steps] if steps else None
-            return _with_foreign_step(settings, places)
-    return _with_foreign_step(settings, places)
+            return _with_foreign_step(settings, places, origin)
+    return _with_foreign_step(settings, places, structure.origin or "SSD")
 
 
-def _with_foreign_step(settings: MasterSettings, places) -> MasterSettings:
+def _with_foreign_step(settings: MasterSettings, places, origin: str) -> MasterSettings:
     if settings.step_size is not None:
         return settings
     for group in places:
@@ -866,12 +915,12 @@ def _with_foreign_step(settings: MasterSettings, places) -> MasterSettings:
             if a.type == OSP_ANNOTATION_TYPE and a.xml:
                 fs = a.element().find(f".//{{{OSP_NS}}}FixedStepAlgorithm")
                 if fs is not None and fs.get("baseStepSize"):
-                    return dataclasses.replace(settings, step_size=float(fs.get("baseStepSize")),
+                    return dataclasses.replace(settings, step_size=_float(fs, "baseStepSize", origin, positive=True),
                                                step_size_source=OSP_ANNOTATION_TYPE)
             if a.type == OMS_ANNOTATION_TYPE and a.xml:
                 fs = a.element().find(f".//{{{OMS_NS}}}FixedStepMaster")
                 if fs is not None and fs.get("stepSize"):
-                    return dataclasses.replace(settings, step_size=float(fs.get("stepSize")),
+                    return dataclasses.replace(settings, step_size=_float(fs, "stepSize", origin, positive=True),
                                                step_size_source=OMS_ANNOTATION_TYPE)
     return settings
 
