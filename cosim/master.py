@@ -70,7 +70,8 @@ from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBi
                      UnknownVariableError)
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
-from .parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
+from .parameters import (assignments_from_mapping, assignments_from_sets, convert_value, resolve_values,
+                         start_value_problems)
 from .recording import BusLayout, MemoryRecorder, Observer
 from .ssp import FMU_MIME_TYPE, SSPPackage, SystemStructure, binding_assignments, load_parameter_sets, read_ssd
 
@@ -275,6 +276,13 @@ class Simulation:
                 raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
                                  f"{'without' if md.coSimulation is None else 'with'} co-simulation; "
                                  "this master runs FMI 2.0 co-simulation FMUs")
+            bad_starts = start_value_problems(md)
+            if bad_starts:
+                raise CosimError(f"component {comp.name!r}: the model description of {comp.source} is invalid: "
+                                 + "; ".join(bad_starts[:5]) + (f" (and {len(bad_starts) - 5} more)" if
+                                                                len(bad_starts) > 5 else "")
+                                 + ". Fix the FMU's export (FMPy's validation, `stewart-cosim validate FMU`, "
+                                 "reports the same)")
             self.model_descriptions[comp.name] = md
 
         self.links, problems = resolve_connections(self.structure, self.model_descriptions)

@@ -30,7 +30,7 @@ from .errors import ParameterBindingError
 from .ssp import ParameterAssignment, ParameterSet, SystemStructure, split_hierarchical_name
 
 __all__ = ["ResolvedValue", "resolve_values", "convert_value", "settable", "assignments_from_mapping",
-           "assignments_from_sets", "parse_set_options"]
+           "assignments_from_sets", "parse_set_options", "start_value_problems"]
 
 _log = logging.getLogger("cosim.parameters")
 
@@ -157,6 +157,24 @@ def _parse_int(s: str) -> int:
         if f.is_integer():
             return int(f)
         raise ValueError(f"{s!r} is not an integer") from None
+
+
+def start_value_problems(model_description) -> List[str]:
+    """Start values of a model description that do not read as their variable's type.
+
+    FMPy (``validate=False``) keeps a start value as the text of the XML attribute;
+    the master converts start values when it uses them. One sentence per bad
+    variable, naming it, its start value and why.
+    """
+    problems = []
+    for v in model_description.modelVariables:
+        if v.start is None or v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+            continue
+        try:
+            convert_value(v.start, v.type)
+        except ValueError as e:
+            problems.append(f"variable {v.name!r} has start={v.start!r}, not a valid {v.type}: {e}")
+    return problems
 
 
 def assignments_from_sets(sets: Sequence[ParameterSet], component_names: Sequence[str]) -> List[ParameterAssignment]:

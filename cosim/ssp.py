@@ -487,6 +487,12 @@ class SSPPackage:
         """``"archive.ssp!member"`` or the file path, for messages."""
         return f"{self.path}!{member}" if self.is_archive else str(self.path / member)
 
+    def _member(self, member: str) -> str:
+        try:
+            return _normalize_member(member)
+        except SSPError as e:
+            raise SSPError(str(e), file=str(self.path)) from None
+
     def members(self) -> List[str]:
         """Every file in the package, as posix paths relative to its root."""
         if self.is_archive:
@@ -499,7 +505,7 @@ class SSPPackage:
 
     def exists(self, member: str) -> bool:
         """True if the package holds that file."""
-        member = _normalize_member(member)
+        member = self._member(member)
         if self.is_archive:
             try:
                 with zipfile.ZipFile(self.path) as zf:
@@ -513,7 +519,7 @@ class SSPPackage:
 
     def read_bytes(self, member: str) -> bytes:
         """The content of a file of the package."""
-        member = _normalize_member(member)
+        member = self._member(member)
         try:
             if self.is_archive:
                 with zipfile.ZipFile(self.path) as zf:
@@ -527,7 +533,7 @@ class SSPPackage:
 
     def local_path(self, member: str, scratch_dir: Union[str, os.PathLike]) -> Path:
         """A filesystem path to a member: the file itself for folders, else extracted into ``scratch_dir``."""
-        member = _normalize_member(member)
+        member = self._member(member)
         if not self.is_archive:
             p = self.path / member
             if not p.is_file():
@@ -1200,7 +1206,9 @@ def pack_ssp(output: Union[str, os.PathLike], folder: Optional[Union[str, os.Pat
             data = src if isinstance(src, (bytes, bytearray)) else Path(src).read_bytes()
             s = _structure_from_element(_parse_xml(data, name), name, None)
             for needed, what in _referenced_members(s):
-                if needed not in members:
+                if needed is None:
+                    problems.append(f"{name}: {what}")
+                elif needed not in members:
                     problems.append(f"{name}: {what} {needed!r} is not in the archive")
     if problems:
         raise SSPError("; ".join(problems), file=str(output))
@@ -1219,16 +1227,25 @@ def pack_ssp(output: Union[str, os.PathLike], folder: Optional[Union[str, os.Pat
     return out
 
 
-def _referenced_members(structure: SystemStructure) -> List[Tuple[str, str]]:
-    refs = []
+def _referenced_members(structure: SystemStructure) -> List[Tuple[Optional[str], str]]:
+    """``(member, what refers to it)`` for every file the SSD names; ``member`` is ``None`` when the
+    reference cannot name a member (it points outside the package), and ``what`` then says why."""
+    refs: List[Tuple[Optional[str], str]] = []
+
+    def add(resolve, what):
+        try:
+            refs.append((resolve(), what))
+        except SSPError as e:
+            refs.append((None, f"{what}: {e}"))
+
     for c in structure.system.components:
-        refs.append((_normalize_member(c.source), f"source of component {c.name!r}"))
+        add(lambda: _normalize_member(c.source), f"source of component {c.name!r}")
         for b in c.parameter_bindings:
             if b.source is not None:
-                refs.append((_binding_member(b, c.source), f"parameter set of component {c.name!r}"))
+                add(lambda: _binding_member(b, c.source), f"parameter set of component {c.name!r}")
     for b in structure.system.parameter_bindings:
         if b.source is not None:
-            refs.append((_binding_member(b, None), "system parameter set"))
+            add(lambda: _binding_member(b, None), "system parameter set")
     return refs
 
 
@@ -1327,6 +1344,15 @@ def validate_ssp(path: Union[str, os.PathLike]) -> List[str]:
     ssds = [m for m in members if m.endswith(".ssd") and "/" not in m]
     if package.ssd_name not in ssds:
         problems.append(f"{package.describe(package.ssd_name)}: missing (an SSP needs {DEFAULT_SSD} at its root)")
+    outside = []
+    for m in members:
+        try:
+            _normalize_member(m)
+        except SSPError as e:
+            outside.append(m)
+            problems.append(f"{package.describe(m)}: {e}")
+    members = [m for m in members if m not in outside]
+    ssds = [m for m in ssds if m not in outside]
     for m in ssds:
         data = package.read_bytes(m)
         problems += validate_ssd(data, package.describe(m))
@@ -1336,7 +1362,9 @@ def validate_ssp(path: Union[str, os.PathLike]) -> List[str]:
             problems.append(str(e))
             continue
         for needed, what in _referenced_members(structure):
-            if not package.exists(needed):
+            if needed is None:
+                problems.append(f"{package.describe(m)}: {what}")
+            elif not package.exists(needed):
                 problems.append(f"{package.describe(m)}: {what} {needed!r} is not in the package")
         problems += [f"{package.describe(m)}: {p}" for p in _check_connection_references(structure)]
     for m in members:

@@ -137,7 +137,8 @@ def write_fake_fmu(path: Path, variables: Sequence[Mapping], units: Sequence[Map
     """An ``.fmu`` that holds only a model description (no binary: never instantiated)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w") as z:
-        z.writestr("modelDescription.xml", model_description or model_description_xml(variables, units))
+        z.writestr("modelDescription.xml", model_description if model_description is not None
+                    else model_description_xml(variables, units))
     return path
 
 

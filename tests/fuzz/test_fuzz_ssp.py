@@ -376,6 +376,9 @@ def _flipped_crc():
 @example(_flipped_crc())
 @example(zip_bytes([("SystemStructure.ssd", GOOD_SSD)]))                       # the bound .ssv is missing
 @example(zip_bytes([("SystemStructure.ssd/", b"")]))                          # a folder of that name
+@example(zip_bytes([("SystemStructure.ssd", GOOD_SSD), ("p.ssv", GOOD_SSV), ("../p.ssv", GOOD_SSV)]))  # validate_ssp raised
+@example(zip_bytes([("SystemStructure.ssd", ssd_doc('<ssd:Elements><ssd:Component name="a" source="../a.fmu"/>'
+                                                    "</ssd:Elements>"))]))
 def test_read_packed_ssp(tmp_path_factory, data):
     check_packed(tmp_path_factory, data)
 
@@ -387,9 +390,14 @@ def check_packed(tmp_path_factory, data):
         structure = S.read_ssd(path)
         structure.settings
         S.binding_assignments(structure)
-        S.validate_ssp(path)
     except SSPError as e:
         assert "fuzz.ssp" in str(e), str(e)
+    try:
+        problems = S.validate_ssp(path)  # returns problems; raises only when the file is no archive at all
+    except SSPError as e:
+        assert "fuzz.ssp" in str(e) and ("zip" in str(e) or "no such" in str(e)), str(e)
+    else:
+        assert all(isinstance(p, str) and p for p in problems)
 
 
 @pytest.mark.slow
