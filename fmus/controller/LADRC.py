@@ -129,7 +129,9 @@ class LADRC(ArraySlave):
     def _build(self):
         try:
             ctrl = MimoLADRC(self._params(), self._B())
-        except Exception as e:  # ParameterError, or anything the model raises: refused, logged
+        except ParameterError as e:  # the law's h is the FMU's sample_period
+            self.refuse(ParameterError("sample_period", e.value, e.valid) if e.name == "h" else e)
+        except Exception as e:  # anything else the model raises: refused, logged
             self.refuse(e)
         y = self.values[self.s_y]
         r = self.values[self.s_r]

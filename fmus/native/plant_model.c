@@ -23,6 +23,8 @@ typedef struct {
     int substeps;
 } Model;
 
+/* most RK4 substeps per communication step, as the Python plant (StewartPlatform.MAX_SUBSTEPS) */
+#define PLANT_MAX_SUBSTEPS 1000
 #define INPUTS(v) (&(v)->r[VR_LEG_FORCE_1])
 #define OUTPUTS(v) (&(v)->r[VR_PAYLOAD_POSE_1])
 #define PARAMS(v) (&(v)->r[VR_GEOMETRY_BASE_JOINT_1_1])
@@ -54,8 +56,10 @@ static ModelStatus check(const Values *v, double X[12], double *limit2, char *ms
         return MODEL_ERROR;
     }
     const int substeps = v->i[VR_SOLVER_SUBSTEPS];
-    if (substeps < 1) {
-        snprintf(msg, n, "parameter solver.substeps = %d is invalid: must be an integer >= 1", substeps);
+    if (substeps < 1 || substeps > PLANT_MAX_SUBSTEPS) {
+        snprintf(msg, n, "parameter solver.substeps = %d is invalid: must be an integer in 1..%d (RK4 steps of 0.5 us "
+                         "at the 0.5 ms communication step are far below the plant's fastest time constant; more "
+                         "only cost time)", substeps, PLANT_MAX_SUBSTEPS);
         return MODEL_ERROR;
     }
     *limit2 = shortest_leg2(PARAMS(v));

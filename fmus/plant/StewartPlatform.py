@@ -43,6 +43,10 @@ _PLANT_CORE_FILES = tuple(LIBRARY_STEM + ext for ext in (".so", ".dylib", ".dll"
 _LOADED_CORES = {}  # path -> PlantCore or PlantCoreError: each library is loaded and checked once per process
 
 
+#: most RK4 substeps per communication step (a bound, so that a typo cannot stall a run: 2**31 substeps
+#: would take hours per step)
+MAX_SUBSTEPS = 1000
+
 def find_plant_core(resources):
     """The compiled plant core to use, and a sentence saying which path the nonlinear mode takes.
 
@@ -129,7 +133,7 @@ class StewartPlatform(ArraySlave):
         self.string("solver.mode", "linear",
                     "linear: exact discretisation of the plant linearised about its equilibrium (default, fast); "
                     "nonlinear: full nonlinear dynamics integrated with RK4 substeps")
-        self.integer("solver.substeps", 1, "RK4 steps per communication step in nonlinear mode (>= 1)")
+        self.integer("solver.substeps", 1, f"RK4 steps per communication step in nonlinear mode (1..{MAX_SUBSTEPS})")
         self.finalize()
         # --- model structure: no direct feedthrough in step mode (default: no output dependencies)
         inputs = self.names_in(self.u_slice)
@@ -157,8 +161,10 @@ class StewartPlatform(ArraySlave):
         substeps = self.other("solver.substeps")
         if mode not in MODES:
             raise ParameterError("solver.mode", mode, f"must be one of {', '.join(MODES)}")
-        if not isinstance(substeps, int) or substeps < 1:
-            raise ParameterError("solver.substeps", substeps, "must be an integer >= 1")
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or not 1 <= substeps <= MAX_SUBSTEPS:
+            raise ParameterError("solver.substeps", substeps, f"must be an integer in 1..{MAX_SUBSTEPS} (RK4 steps "
+                                 "of 0.5 us at the 0.5 ms communication step are far below the plant's fastest time "
+                                 "constant; more only cost time)")
         key = (self.values[self.p_slice].tobytes(), mode)
         if key != self._cache_key:
             dyn = Dynamics(self._platform())

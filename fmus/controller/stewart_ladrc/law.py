@@ -396,21 +396,37 @@ def design(params: LADRCParams) -> Design:
     .. [1] The paper, eqs. 21-28; Miklosovic, Radke & Gao (2006).
     """
     h, b0 = params.h, params.b0
-    if params.observer == "euler":
-        Phi = np.array([[1.0, h, 0.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
-        Gamma = np.array([0.0, b0 * h, 0.0])
-        H = np.array([1.0, 0.0, 0.0])
-        L = h * eso_gains_continuous(params.omega_o)
-    else:
-        Phi, Gamma, H = extended_plant_zoh(h, b0)
-        if params.observer == "current":
-            L = eso_gains_current(params.omega_o, h)
+    try:  # extreme (valid, finite) values can overflow, or underflow h*h to 0
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            if params.observer == "euler":
+                Phi = np.array([[1.0, h, 0.0], [0.0, 1.0, h], [0.0, 0.0, 1.0]])
+                Gamma = np.array([0.0, b0 * h, 0.0])
+                H = np.array([1.0, 0.0, 0.0])
+                L = h * eso_gains_continuous(params.omega_o)
+            else:
+                Phi, Gamma, H = extended_plant_zoh(h, b0)
+                if params.observer == "current":
+                    L = eso_gains_current(params.omega_o, h)
+                else:
+                    L = eso_gains_predictive(params.omega_o, h)
+        observer_ok = all(np.isfinite(x).all() for x in (Phi, Gamma, L))
+    except (ZeroDivisionError, OverflowError):
+        observer_ok = False
+    if not observer_ok:
+        raise ParameterError("h", h, f"sample period [s]: with omega_o = {params.omega_o!r} rad/s and b0 = {b0!r} the "
+                             f"discrete observer's gains are not finite doubles; use a sample period near the "
+                             f"communication step (the default is 5e-4 s)")
+    try:
+        if params.gains == "pole-mapped":
+            kp, kd = pd_gains_pole_mapped(params.omega_c, params.xi, h)
         else:
-            L = eso_gains_predictive(params.omega_o, h)
-    if params.gains == "pole-mapped":
-        kp, kd = pd_gains_pole_mapped(params.omega_c, params.xi, h)
-    else:
-        kp, kd = pd_gains_continuous(params.omega_c, params.xi)
+            kp, kd = pd_gains_continuous(params.omega_c, params.xi)
+        gains_ok = math.isfinite(kp) and math.isfinite(kd)
+    except (ZeroDivisionError, OverflowError):
+        gains_ok = False
+    if not gains_ok:
+        raise ParameterError("omega_c", params.omega_c, f"controller bandwidth [rad/s]: with xi = {params.xi!r} and "
+                             f"h = {h!r} s the control gains are not finite doubles")
     return Design(Phi, Gamma, H, L, params.observer == "current", kp, kd, b0, h)
 
 

@@ -135,6 +135,23 @@ def integer(name: str, value, lo: int, hi: int | None = None) -> int:
     return v
 
 
+def finite_coefficients(name: str, value, compute, valid: str):
+    """``compute()`` (the coefficients a signal evaluates with), refused unless all are finite.
+
+    Large frequencies or short edges make the derivative coefficients (``A w^4``,
+    ``A / e^4``) overflow or divide by an underflowed zero; the parameter that does
+    it is named, with ``valid`` saying what keeps them finite.
+    """
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            c = compute()
+    except (OverflowError, ZeroDivisionError):
+        c = None
+    if c is None or not np.all(np.isfinite(np.asarray(c, dtype=float))):
+        raise ParameterError(name, value, valid)
+    return c
+
+
 def choice(name: str, value, options) -> str:
     if value not in options:
         raise ParameterError(name, value, "must be one of " + ", ".join(repr(o) for o in options))

@@ -41,13 +41,18 @@ from typing import Optional
 
 import numpy as np
 
-from .base import TIME_TOL, Signal, choice, integer, nonnegative, positive, real, setattrs
+from .base import TIME_TOL, Signal, choice, finite_coefficients, integer, nonnegative, positive, real, setattrs
 from .errors import ParameterError
 
 __all__ = ["RandomMultisine", "SPACINGS"]
 
 SPACINGS = ("log", "linear")
 _SLACK = 1e-9  # relative slack when placing band edges on the harmonic grid
+#: most lines a multisine may have: every evaluation costs two sines per line (at 2 kHz, 1e5 lines
+#: take about a millisecond per step), and the tables hold 7 doubles per line
+MAX_LINES = 100_000
+#: highest harmonic index: above 2**53 consecutive harmonics are no longer distinct doubles
+MAX_HARMONIC = 2.0 ** 53
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,8 @@ class RandomMultisine(Signal):
     w_min, w_max : float
         Band [rad/s], ``0 < w_min <= w_max``. Every line lies inside it.
     n_lines : int
-        Number of sinusoids ``n``, >= 1 (``w_min = w_max`` needs ``n = 1``).
+        Number of sinusoids ``n``, ``1 <= n <= MAX_LINES`` (100,000; ``w_min = w_max``
+        needs ``n = 1``).
     seed : int
         Seed of the phases, ``0 <= seed <= 2**31 - 1``; the same seed gives the same
         signal (with the same numpy random stream, ``PCG64``).
@@ -128,7 +134,7 @@ class RandomMultisine(Signal):
         w_max = real("w_max", self.w_max)
         if not w_max >= w_min:
             raise ParameterError("w_max", self.w_max, f"must be finite and >= w_min ({w_min!r} rad/s)")
-        n = integer("n_lines", self.n_lines, 1)
+        n = integer("n_lines", self.n_lines, 1, MAX_LINES)
         if w_max == w_min and n != 1:
             raise ParameterError("n_lines", self.n_lines, "must be 1 when w_min = w_max")
         seed = integer("seed", self.seed, 0, 2**31 - 1)
@@ -140,14 +146,23 @@ class RandomMultisine(Signal):
         if period is None:
             if n == 1:
                 m = 1
-            elif spacing == "log":
-                r = (w_max / w_min) ** (1.0 / (n - 1))
-                m = max(1, math.ceil(1.0 / (r - 1.0) - _SLACK))
             else:
-                m = max(1, math.ceil(w_min / ((w_max - w_min) / (n - 1)) - _SLACK))
+                # the largest w0 = w_min / m whose harmonics keep the n targets apart
+                gap = ((w_max / w_min) ** (1.0 / (n - 1)) - 1.0 if spacing == "log"
+                       else (w_max - w_min) / (n - 1) / w_min)
+                if not gap * MAX_HARMONIC > 1.0:
+                    raise ParameterError("n_lines", self.n_lines,
+                                         f"{n} lines in [{w_min!r}, {w_max!r}] rad/s are closer than a double "
+                                         "resolves; widen the band or lower n_lines")
+                m = max(1, math.ceil(1.0 / gap - _SLACK))
             w0 = w_min / m
         else:
             w0 = 2.0 * math.pi / period
+        if not w_max / w0 <= MAX_HARMONIC:  # also catches w0 so small that the ratio overflows
+            raise ParameterError("period", self.period,
+                                 f"must be <= {2.0 * math.pi / w_max * MAX_HARMONIC:.6g} s for w_max = {w_max!r} "
+                                 "rad/s: the lines are harmonics of 2 pi/period, and their indices must stay "
+                                 "below 2**53")
         m_lo = max(1, math.ceil(w_min / w0 * (1.0 - _SLACK)))
         m_hi = math.floor(w_max / w0 * (1.0 + _SLACK))
         available = m_hi - m_lo + 1
@@ -163,7 +178,13 @@ class RandomMultisine(Signal):
         for arr in (harmonics, w, phases):
             arr.setflags(write=False)
         K = np.zeros((5, 2 * n))  # rows p, v, a, j, s; columns sin | cos of the lines
-        K[0, :n], K[1, n:], K[2, :n], K[3, n:], K[4, :n] = a, a * w, -a * w**2, -a * w**3, a * w**4
+
+        def fill():
+            K[0, :n], K[1, n:], K[2, :n], K[3, n:], K[4, :n] = a, a * w, -a * w**2, -a * w**3, a * w**4
+            return K
+
+        finite_coefficients("w_max", self.w_max, fill,
+                            f"is too large for rms {rms!r}: the snap of the top line, a w^4, must be a finite double")
         w2 = np.concatenate([w, w])
         phi2 = np.concatenate([phases, phases + 0.5 * math.pi])
         for arr in (K, w2, phi2):

@@ -21,7 +21,7 @@ from typing import Tuple
 
 import numpy as np
 
-from .base import TIME_TOL, Signal, choice, nonnegative, positive, real, setattrs
+from .base import TIME_TOL, Signal, choice, finite_coefficients, nonnegative, positive, real, setattrs
 from .errors import ParameterError
 
 __all__ = ["NoSignal", "Sine", "Pulse", "Sweep", "smoothstep", "SWEEP_LAWS"]
@@ -92,8 +92,10 @@ class Sine(Signal):
     def __post_init__(self):
         A = real("amplitude", self.amplitude)
         w = nonnegative("frequency", self.frequency)
+        c = finite_coefficients("frequency", self.frequency, lambda: (A, A * w, -A * w**2, -A * w**3, A * w**4),
+                                f"is too large for amplitude {A!r}: the snap A w^4 must be a finite double")
         setattrs(self, amplitude=A, frequency=w, phase=real("phase", self.phase), start=real("start", self.start),
-                 _c=(A, A * w, -A * w**2, -A * w**3, A * w**4))
+                 _c=c)
 
     @property
     def breakpoints(self):
@@ -228,7 +230,10 @@ class Pulse(Signal):
         e = nonnegative("edge", self.edge)
         if e > w:
             raise ParameterError("edge", self.edge, f"must be <= the pulse width ({w!r} s)")
-        k = (A, A / e, A / e**2, A / e**3, A / e**4) if e > 0.0 else (A, 0.0, 0.0, 0.0, 0.0)
+        k = (finite_coefficients("edge", self.edge, lambda: (A, A / e, A / e**2, A / e**3, A / e**4),
+                                 f"is too short for amplitude {A!r}: the snap A / edge^4 must be a finite double "
+                                 "(0 for an ideal pulse)")
+             if e > 0.0 else (A, 0.0, 0.0, 0.0, 0.0))
         setattrs(self, amplitude=A, width=w, edge=e, start=real("start", self.start), _k=k)
 
     @property
