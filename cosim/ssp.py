@@ -43,12 +43,14 @@ parameter bindings of other MIME types. Geometry elements are not kept.
 """
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
 import numbers
 import os
 import posixpath
+import struct
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -447,6 +449,11 @@ class ParameterAssignment:
     from_ssd: bool = True
 
 
+#: what zipfile raises on a damaged archive or one it cannot read (beyond BadZipFile: a bad deflate
+#: stream, an archive cut short, a member of a zip version or compression it does not implement)
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, ValueError, struct.error)
+
+
 # --------------------------------------------------------------------------- package access
 class SSPPackage:
     """An SSP package: an ``.ssp`` (zip) archive or an unpacked folder.
@@ -496,25 +503,19 @@ class SSPPackage:
     def members(self) -> List[str]:
         """Every file in the package, as posix paths relative to its root."""
         if self.is_archive:
-            try:
-                with zipfile.ZipFile(self.path) as zf:
-                    return [n for n in zf.namelist() if not n.endswith("/")]
-            except zipfile.BadZipFile as e:
-                raise SSPError(f"not a readable zip archive ({e})", file=str(self.path)) from None
+            with self._zip() as zf:
+                return [n for n in zf.namelist() if not n.endswith("/")]
         return sorted(f.relative_to(self.path).as_posix() for f in self.path.rglob("*") if f.is_file())
 
     def exists(self, member: str) -> bool:
         """True if the package holds that file."""
         member = self._member(member)
         if self.is_archive:
-            try:
-                with zipfile.ZipFile(self.path) as zf:
-                    try:
-                        return not zf.getinfo(member).is_dir()
-                    except KeyError:
-                        return False
-            except zipfile.BadZipFile as e:
-                raise SSPError(f"not a readable zip archive ({e})", file=str(self.path)) from None
+            with self._zip() as zf:
+                try:
+                    return not zf.getinfo(member).is_dir()
+                except KeyError:
+                    return False
         return (self.path / member).is_file()
 
     def read_bytes(self, member: str) -> bytes:
@@ -522,14 +523,25 @@ class SSPPackage:
         member = self._member(member)
         try:
             if self.is_archive:
-                with zipfile.ZipFile(self.path) as zf:
+                with self._zip() as zf:
                     return zf.read(member)
             return (self.path / member).read_bytes()
         except (KeyError, FileNotFoundError, IsADirectoryError):
             raise SSPError(f"the package has no file {member!r}", file=str(self.path)) from None
-        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as e:  # damaged or exotic archive
+        except _ZIP_ERRORS as e:  # damaged or exotic archive
             raise SSPError(f"cannot read {member!r} from the archive ({type(e).__name__}: {e}); the .ssp is damaged "
-                           "or uses a compression zipfile cannot read: pack it again", file=str(self.path)) from None
+                           "or uses a feature zipfile cannot read: pack it again", file=str(self.path)) from None
+
+    @contextlib.contextmanager
+    def _zip(self):
+        """The archive opened, a damaged one refused with an SSPError naming it."""
+        try:
+            zf = zipfile.ZipFile(self.path)
+        except _ZIP_ERRORS as e:
+            raise SSPError(f"not a readable zip archive ({type(e).__name__}: {e}); pack it again",
+                           file=str(self.path)) from None
+        with zf:
+            yield zf
 
     def local_path(self, member: str, scratch_dir: Union[str, os.PathLike]) -> Path:
         """A filesystem path to a member: the file itself for folders, else extracted into ``scratch_dir``."""

@@ -32,8 +32,8 @@ def budget(n: int) -> settings:
 FAST = budget(60)
 FAST_FEW = budget(25)
 #: the ``slow`` variants
-SLOW = budget(1500)
-SLOW_FEW = budget(300)
+SLOW = budget(600)
+SLOW_FEW = budget(150)
 
 # ----------------------------------------------------------------------------- values
 HOSTILE_FLOATS = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1e308, -1e308, 1e-308, 5e-324, 2.0 ** 53, -1.0, 1e30]

@@ -371,11 +371,20 @@ def _flipped_crc():
     return bytes(raw)
 
 
+def _version_218():
+    """A zip whose central directory says a member needs zip version 21.8 (zipfile refuses to open it)."""
+    raw = bytearray(zip_bytes([("SystemStructure.ssd", GOOD_SSD), ("p.ssv", GOOD_SSV)]))
+    cd = raw.rindex(b"PK\x01\x02")  # the last central directory entry
+    raw[cd + 6] = 0xDA  # "version needed to extract": 218 = 21.8
+    return bytes(raw)
+
+
 @FAST
 @given(ssp_archive())
 @example(_flipped_crc())
 @example(zip_bytes([("SystemStructure.ssd", GOOD_SSD)]))                       # the bound .ssv is missing
 @example(zip_bytes([("SystemStructure.ssd/", b"")]))                          # a folder of that name
+@example(_version_218())                                  # NotImplementedError: zip file version 21.8
 @example(zip_bytes([("SystemStructure.ssd", GOOD_SSD), ("p.ssv", GOOD_SSV), ("../p.ssv", GOOD_SSV)]))  # validate_ssp raised
 @example(zip_bytes([("SystemStructure.ssd", ssd_doc('<ssd:Elements><ssd:Component name="a" source="../a.fmu"/>'
                                                     "</ssd:Elements>"))]))
