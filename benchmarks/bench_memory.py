@@ -32,6 +32,17 @@ change memory but does change the wall times. The whole benchmark is kept under
 and if the full duration would not fit it is scaled down, and the output says so.
 
     python benchmarks/bench_memory.py [--duration 200] [--quick] [--jobs 2] [--budget 280]
+
+``--long MINUTES`` measures something else: one long run (default 10 simulated
+minutes = 1.2 million steps) of the default system in a fresh process with a
+streaming recorder (``--recorder hdf5`` or ``csv``, all outputs, decimation 1) and
+no in-memory recorder (``record=False``). The peak RSS (``VmHWM``) and the RSS are
+read after initialization and after every simulated minute; afterwards the file is
+read back (row count and last time). Flat peaks from minute 1 on mean that nothing
+grows with the length of a run. ``tests/memory/test_long_run.py`` (marked slow)
+runs the same child and asserts on it.
+
+    python benchmarks/bench_memory.py --long 10 [--recorder hdf5|csv]
 """
 from __future__ import annotations
 
@@ -115,6 +126,76 @@ def _child(spec: dict) -> dict:
     return res
 
 
+def _count_rows(path: Path, recorder: str) -> dict:
+    """Rows and last time of a finished recorder file, read back from disk."""
+    if recorder == "hdf5":
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            ds = f["results"]
+            return {"rows": int(ds.shape[0]), "last_time": float(ds[-1]["time"]) if ds.shape[0] else None,
+                    "columns": len(ds.dtype.names)}
+    rows, last = 0, b""
+    with open(path, "rb") as f:
+        header = f.readline()
+        for line in f:
+            rows += 1
+            last = line
+    return {"rows": rows, "last_time": float(last.split(b",", 1)[0]) if rows else None,
+            "columns": header.count(b",") + 1, "last_time_text": last.split(b",", 1)[0].decode()}
+
+
+def _long_child(spec: dict) -> dict:
+    """One long run with a streaming recorder and no in-memory table; RSS after every checkpoint."""
+    from cosim import CSVRecorder, HDF5Recorder, Simulation
+
+    out = Path(spec["out"])
+    path = out / ("run.h5" if spec["recorder"] == "hdf5" else "run.csv")
+    recorder = (HDF5Recorder if spec["recorder"] == "hdf5" else CSVRecorder)(path)
+    sim = Simulation(spec["ssp"], step_size=H, record=False, recorders=[recorder])
+    sim.initialize()
+    samples = [{"time": sim.time, "steps": 0, "rss": _status_kib("VmRSS"), "hwm": _status_kib("VmHWM"),
+                "wall": 0.0}]
+    w0 = time.perf_counter()
+    for t in spec["checkpoints"]:
+        sim.step_until(t)
+        samples.append({"time": sim.time, "steps": sim.step_index, "rss": _status_kib("VmRSS"),
+                        "hwm": _status_kib("VmHWM"), "wall": time.perf_counter() - w0})
+    sim.close()
+    res = {"samples": samples, "file": str(path), "file_bytes": path.stat().st_size, "recorder": spec["recorder"],
+           "rows_written": recorder.rows_written}
+    res.update(_count_rows(path, spec["recorder"]))
+    if not spec.get("keep"):
+        path.unlink()
+    return res
+
+
+def long_run(ssp, minutes: float, recorder: str, out: Path) -> dict:
+    """Run :func:`_long_child` in a fresh process; checkpoints every simulated minute."""
+    checkpoints = [60.0 * m for m in range(1, int(minutes) + 1)]
+    if not checkpoints or checkpoints[-1] != 60.0 * minutes:
+        checkpoints.append(60.0 * minutes)
+    return run_child({"kind": "long", "ssp": str(ssp), "recorder": recorder, "checkpoints": checkpoints,
+                      "out": str(out)})
+
+
+def print_long(r: dict, minutes: float) -> None:
+    if "error" in r:
+        print(f"long run failed: {r['error']}")
+        return
+    print(f"LONG RUN: default system, {minutes:g} simulated minutes at {1 / H:g} Hz, {r['recorder']} recorder "
+          "(all outputs, decimation 1), record=False; one fresh process")
+    print(f"{'t [s]':>7s} {'steps':>9s} {'RSS MiB':>8s} {'peak RSS MiB':>12s} {'wall s':>7s}")
+    for smp in r["samples"]:
+        print(f"{smp['time']:7g} {smp['steps']:9d} {mb_kib(smp['rss']):8.1f} {mb_kib(smp['hwm']):12.1f} "
+              f"{smp['wall']:7.1f}")
+    first = next((s for s in r["samples"] if s["time"] >= 60.0), r["samples"][-1])
+    print(f"peak RSS growth from t = {first['time']:g} s to the end: "
+          f"{mb_kib(r['samples'][-1]['hwm'] - first['hwm']):.2f} MiB")
+    print(f"file: {r['file_bytes'] / 2**20:.0f} MiB, {r['rows']} rows x {r['columns']} columns, last time "
+          f"{r['last_time']!r}")
+
+
 def run_child(spec: dict) -> dict:
     proc = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--child", json.dumps(spec)],
                           capture_output=True, text=True)
@@ -136,7 +217,20 @@ def main(argv=None) -> None:
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--budget", type=float, default=280.0, help="wall seconds the benchmark may take")
     ap.add_argument("--quick", action="store_true", help="20 s (40k steps), 2000-step tracemalloc pass")
+    ap.add_argument("--long", type=float, default=None, metavar="MINUTES",
+                    help="instead: one run of MINUTES simulated minutes with a streaming recorder, RSS per minute")
+    ap.add_argument("--recorder", choices=("hdf5", "csv"), default="hdf5", help="recorder of --long")
     args = ap.parse_args(argv)
+    if args.long is not None:
+        from cosim.system import default_ssp
+
+        t0 = time.perf_counter()
+        with tempfile.TemporaryDirectory(prefix="bench_memory_") as tmp:
+            ssp = default_ssp(Path(tmp) / "build")
+            r = long_run(ssp, args.long, args.recorder, Path(tmp))
+        print_long(r, args.long)
+        print(f"\n(total {time.perf_counter() - t0:.0f} s)")
+        return
     if args.quick:
         args.duration, args.tracemalloc_steps = min(args.duration, 20.0), min(args.tracemalloc_steps, 2000)
     from cosim.system import default_ssp
@@ -251,7 +345,8 @@ def main(argv=None) -> None:
 
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "--child":
-        result = _child(json.loads(sys.argv[2]))
+        spec = json.loads(sys.argv[2])
+        result = _long_child(spec) if spec.get("kind") == "long" else _child(spec)
         sys.stdout.write(MARK + json.dumps(result) + "\n")
         sys.stdout.flush()
     else:

@@ -1,0 +1,112 @@
+"""Instantiate / initialize / free cycles of every FMU in one fmpy process: memory stays flat.
+
+Each cycle is what a host that runs many short simulations does: ``FMU2Slave`` on the
+one extracted folder (fmpy loads the binary), ``fmi2Instantiate``,
+``fmi2SetupExperiment``, enter and exit initialization mode, one ``fmi2DoStep``,
+``fmi2Terminate``, ``fmi2FreeInstance`` (fmpy then unloads the binary). The resident
+set size is read after cycle ``first`` and after the last cycle; a leak of a few
+kilobytes per cycle (an instance, a Python slave, a log queue, a ``sys.path`` entry)
+would show as megabytes over the cycles between them.
+
+Measured on the project's VM (2 vCPUs), 1000 cycles, growth from cycle 100 to 1000:
+StewartPlatform 0.48 MiB (68 ms/cycle: its initialization linearizes the plant),
+LADRC 0.01 MiB (6.7 ms), BaseExcitation 0.60 MiB (5.2 ms), StewartPlatformNative
+0.67 MiB (3.1 ms), LADRCNative 0.71 MiB (1.5 ms). The same cycles with the binary
+kept loaded (``fmi2FreeInstance`` without unloading) grow 0.0 MiB for the native FMUs
+over 3000 cycles, and tracemalloc sees no growth of the Python heap for the Python
+ones: the growth above is fmpy's and the allocator's, and it levels off.
+"""
+from __future__ import annotations
+
+import gc
+import time
+import zipfile
+
+import pytest
+
+pytestmark = pytest.mark.fmu
+
+PYTHON_FMUS = ["StewartPlatform", "LADRC", "BaseExcitation"]
+NATIVE_FMUS = ["StewartPlatformNative", "LADRCNative"]
+#: allowed growth of the resident set between the two samples [MiB]
+BOUND_MIB = 2.0
+H = 5e-4
+
+
+def rss_mib() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+@pytest.fixture(scope="module")
+def extracted(build, tmp_path_factory):
+    """``name -> (model description, extracted folder)`` for the five FMUs, built for this session."""
+    from fmpy import read_model_description
+
+    from cosim import native as N
+    from cosim.native_fmus import build_native_fmu
+
+    out = {}
+    root = tmp_path_factory.mktemp("cycles")
+    fmus = {name: build(name) for name in PYTHON_FMUS}
+    try:
+        N.find_compiler()
+        native_dir = tmp_path_factory.mktemp("cycles_native")
+        fmus.update({name: build_native_fmu(name, native_dir) for name in NATIVE_FMUS})
+    except N.CompilerNotFound:
+        pass  # the native FMUs' tests skip
+    for name, fmu in fmus.items():
+        folder = root / name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(folder)
+        out[name] = (read_model_description(str(folder / "modelDescription.xml"), validate=False), folder)
+    return out
+
+
+def cycles(md, folder, n: int, first: int):
+    """Run ``n`` cycles; returns (RSS after cycle ``first``, RSS after cycle ``n``, seconds per cycle)."""
+    from fmpy.fmi2 import FMU2Slave
+
+    samples = {}
+    t0 = time.perf_counter()
+    for i in range(1, n + 1):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=str(folder), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f"cycle{i}")
+        f.instantiate()
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        f.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+        f.terminate()
+        f.freeInstance()
+        if i in (first, n):
+            gc.collect()
+            samples[i] = rss_mib()
+    return samples[first], samples[n], (time.perf_counter() - t0) / n
+
+
+def check(extracted, name, n, first):
+    if name not in extracted:
+        pytest.skip(f"{name} is compiled on this machine and there is no C compiler")
+    md, folder = extracted[name]
+    a, b, per_cycle = cycles(md, folder, n, first)
+    print(f"{name}: RSS {a:.2f} MiB after cycle {first}, {b:.2f} MiB after cycle {n} "
+          f"(+{b - a:.2f} MiB), {per_cycle * 1e3:.1f} ms/cycle")
+    assert b - a < BOUND_MIB, (f"{name}: the resident set grew {b - a:.2f} MiB from cycle {first} to cycle {n} "
+                               f"({a:.2f} -> {b:.2f} MiB): something is kept per instance")
+
+
+@pytest.mark.parametrize("name", ["LADRC", "BaseExcitation"] + NATIVE_FMUS)
+def test_300_cycles(extracted, name):
+    """The default suite's short run (about 5 s for the four): the plant's cycles are slow, see below."""
+    check(extracted, name, 300, 100)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", PYTHON_FMUS + NATIVE_FMUS)
+def test_1000_cycles(extracted, name):
+    """1000 cycles of each FMU (about 85 s for the five, 68 of them the plant's)."""
+    check(extracted, name, 1000, 100)
