@@ -402,6 +402,23 @@ class ArraySlave(Fmi2Slave):
         i = int(np.flatnonzero(~np.isfinite(block))[0])
         return self._pos_name.get(s.start + i, f"internal[{s.start + i}]")
 
+    def changed_in(self, s: slice) -> List[str]:
+        """Names of the variables at the positions of slice ``s`` whose values differ from their start values."""
+        start = np.asarray(self._init_values[s.start:s.stop])
+        now = self.values[s]
+        differ = ~((now == start) | (np.isnan(now) & np.isnan(start)))
+        return [self._pos_name[s.start + int(i)] for i in np.flatnonzero(differ) if s.start + int(i) in self._pos_name]
+
+    def model_failure(self, error: Exception, s: slice, what: str):
+        """``(name, value, valid)`` for a ``ParameterError`` that refuses a model which cannot be built (a
+        singular matrix, no equilibrium): it names the parameters of slice ``s`` changed from their start
+        values, the first as the culprit."""
+        changed = self.changed_in(s)
+        name = changed[0] if changed else (self.names_in(s) or ["?"])[0]
+        listed = ", ".join(f"{n} = {float(self.values[self.pos(n)])!r}" for n in changed[:5]) or "none"
+        return (name, float(self.values[self.pos(name)]) if name != "?" else None,
+                f"{what} ({type(error).__name__}: {error}); parameters changed from their start values: {listed}")
+
     def names_in(self, s: slice) -> List[str]:
         """Names of the variables at the positions of slice ``s``."""
         return [self._pos_name[p] for p in range(s.start, s.stop) if p in self._pos_name]

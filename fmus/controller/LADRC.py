@@ -124,15 +124,26 @@ class LADRC(ArraySlave):
         for name, value in (("model.mass_scale", ms), ("model.inertia_scale", js)):
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(name, float(value), "must be finite and > 0")
-        return decoupling_matrix(model, ms, js)
+        try:
+            return decoupling_matrix(model, ms, js)
+        except ParameterError as e:  # the scaled model (e.g. a payload mass scaled to 0): name the FMU variable
+            name = e.name if e.name.startswith("model.") else "model." + e.name
+            raise ParameterError(name, e.value, f"{e.valid} (with model.mass_scale = {float(ms)!r}, "
+                                                f"model.inertia_scale = {float(js)!r})") from None
 
     def _build(self):
         try:
             ctrl = MimoLADRC(self._params(), self._B())
-        except ParameterError as e:  # the law's h is the FMU's sample_period
-            self.refuse(ParameterError("sample_period", e.value, e.valid) if e.name == "h" else e)
-        except Exception as e:  # anything else the model raises: refused, logged
+        except ParameterError as e:
+            if e.name == "h":  # the law's h is the FMU's sample_period
+                e = ParameterError("sample_period", e.value, e.valid)
+            elif e.name == "B" and not self.other("use_explicit_B"):  # B came from the model: name what changed
+                e = ParameterError(*self.model_failure(e, self._s_config, "B = J_p^-1 H_p of the controller's "
+                                                                          "model is not usable"))
             self.refuse(e)
+        except Exception as e:  # a model that cannot be built (singular matrices): refused, naming what changed
+            self.refuse(ParameterError(*self.model_failure(e, self._s_config, "the controller's model of the "
+                                                                              "plant gives no decoupling matrix")))
         y = self.values[self.s_y]
         r = self.values[self.s_r]
         bad = self.first_nonfinite(self.s_y) or self.first_nonfinite(self.s_r)
@@ -196,8 +207,11 @@ class LADRC(ArraySlave):
             return None
         ctrl = self._ctrl
         u = ctrl.step(self._y_view, self._r_view)
+        # u is saturated: the observer state and the unsaturated command say whether the loop diverged
+        # (entry by entry, as the native twin checks them)
         s = float(u @ u)
-        if not math.isfinite(s):  # the inputs were finite: the observer state diverged
+        if not (math.isfinite(s) and np.isfinite(ctrl.z).all() and np.isfinite(ctrl.u_cmd).all()):
+            # the inputs were finite: the observer state diverged
             return (f"the controller state is not finite after the step from t = {t:.6g} s "
                     "(the loop is unstable: check omega_o, omega_c, the observer form and the model B)")
         out = self._out

@@ -870,7 +870,8 @@ int ladrc_step(ladrc_core *c, double t, double step_size, const double y[6], con
         Ucmd[j] = top[3][j];
     apply(c, d->u_max, Ucmd, ucmd_new, u_new, U_new);
     for (j = 0; j < N; ++j) {
-        if (!isfinite(top[0][j]) || !isfinite(top[1][j]) || !isfinite(top[2][j]) || !isfinite(u_new[j])) {
+        if (!isfinite(top[0][j]) || !isfinite(top[1][j]) || !isfinite(top[2][j]) || !isfinite(u_new[j])
+            || !isfinite(ucmd_new[j])) {
             mb_put(&m, "the controller state is not finite after the step from t = ");
             put_g(&m, t, 6);
             mb_put(&m, " s (the loop is unstable: check omega_o, omega_c, the observer form and the model B)");

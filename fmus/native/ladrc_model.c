@@ -128,8 +128,13 @@ static ModelStatus build(Values *v, Model *m, char *msg, size_t n)
     ModelStatus s = model_B(v, B, msg, n);
     if (s != MODEL_OK) return s;
     if (ladrc_configure(&m->c, t[0], t[1], t[2], t[3], t[4], h, str(v, VR_OBSERVER), str(v, VR_GAINS),
-                        v->i[VR_ACTIVE], B, msg, n))
+                        v->i[VR_ACTIVE], B, msg, n)) {
+        const size_t len = strlen(msg);
+        if (!v->i[VR_USE_EXPLICIT_B] && strncmp(msg, "parameter B ", 12) == 0 && len < n)
+            snprintf(msg + len, n - len, " (B = J_p^-1 H_p of the controller's model, use_explicit_B = false: "
+                                         "check the model.* parameters)");
         return MODEL_ERROR;
+    }
     if (ladrc_initialize(&m->c, &v->r[VR_PAYLOAD_POSE_1], &v->r[VR_REFERENCE_1], &v->r[VR_LEG_FORCE_1],
                          &v->r[VR_LEG_FORCE_COMMAND_1], &v->r[VR_ESTIMATE_POSE_1], &v->r[VR_ESTIMATE_VELOCITY_1],
                          &v->r[VR_ESTIMATE_DISTURBANCE_1], msg, n))

@@ -167,9 +167,16 @@ class StewartPlatform(ArraySlave):
                                  "constant; more only cost time)")
         key = (self.values[self.p_slice].tobytes(), mode)
         if key != self._cache_key:
-            dyn = Dynamics(self._platform())
-            xeq = equilibrium(dyn)
-            lin = linearize(dyn, xeq) if mode == "linear" else None
+            platform = self._platform()  # ParameterError for values out of their ranges
+            try:
+                dyn = Dynamics(platform)
+                xeq = equilibrium(dyn)
+                lin = linearize(dyn, xeq) if mode == "linear" else None
+            except (np.linalg.LinAlgError, RuntimeError, FloatingPointError, ZeroDivisionError, OverflowError) as e:
+                # valid values one by one, but together no platform (a joint moved far away, a leg
+                # stiffness that leaves no equilibrium): refused, naming what was changed
+                raise ParameterError(*self.model_failure(e, self.p_slice, "these parameters give no usable "
+                                                                              "platform model")) from None
             self._model_value = (mode, dyn, xeq, lin)
             self._discrete = {}
             self._cache_key = key

@@ -184,7 +184,22 @@ SLAVE_REGRESSIONS = [
     ("LADRC", [("omega_o", 1e308)], None),
     ("StewartPlatform", [("solver.substeps", 2 ** 31 - 1), ("solver.mode", "nonlinear")], None),
     ("StewartPlatform", [("payload.mass", 5e-324)], None),
+    # were: LinAlgError (singular matrix) and RuntimeError (no static equilibrium), naming no parameter
+    ("StewartPlatform", [("geometry.base_joint[1,1]", 1e30)], "refused"),
+    ("StewartPlatform", [("geometry.base_joint[1,1]", 2.0 ** 53)], "refused"),
+    # were: refusals naming leg.lower.inertia / payload.mass, which are no variables of the FMU
+    ("StewartPlatform", [("leg.lower.inertia_axial", -1.0)], "refused"),
+    ("LADRC", [("model.leg.lower.inertia_axial", math.nan)], "refused"),
+    ("LADRC", [("model.payload.mass", 1e-308), ("model.mass_scale", 7.707465785637762e-168)], "refused"),
 ]
+
+# were: accepted steps with infinite leg.force_command and estimates (the forces saturated, finite)
+HUGE_INPUT = [("payload.pose[1]", 1e308)]
+
+
+@pytest.mark.parametrize("omega_o", [1.0, 1e308])
+def test_ladrc_refuses_a_step_that_leaves_its_state_infinite(slave_classes, omega_o):
+    assert check_slave(slave_classes["LADRC"], [("omega_o", omega_o)], HUGE_INPUT) == "discarded"
 
 
 @pytest.mark.parametrize("name,values,expected", SLAVE_REGRESSIONS,
@@ -271,8 +286,9 @@ def check_native(md, folder, values, inputs=(), steps=3):
         except FMICallException as e:
             assert e.status == 3, (e, fmu.log)  # fmi2Error, never fmi2Fatal for a bad value
             text = " ".join(fmu.log)
-            # the parameter, or the vector or matrix it is an element of (initial.pose for initial.pose[1])
-            assert any(n in text or n.split("[")[0] in text for n, _ in values), \
+            # the parameter, the vector or matrix it is an element of (initial.pose for initial.pose[1]), or
+            # for a model that cannot be built from valid values (a singular mass matrix) its group (model.*)
+            assert any(n in text or n.split("[")[0] in text or n.split(".")[0] + ".*" in text for n, _ in values), \
                 f"the log names none of {[n for n, _ in values]}: {fmu.log}"
             return "refused"
         for name, value in inputs:
@@ -333,7 +349,13 @@ NATIVE_REGRESSIONS = [
     ("LADRCNative", [("observer", "")]),
     ("LADRCNative", [("sample_period", 5e-324)]),
     ("LADRCNative", [("omega_o", math.inf)]),
+    ("LADRCNative", [("model.geometry.base_joint[1,1]", 1e30)]),  # the message now says B came from model.*
 ]
+
+
+def test_native_ladrc_refuses_a_step_that_leaves_its_command_infinite(native):
+    md, folder = native["LADRCNative"]
+    assert check_native(md, folder, [("omega_o", 1.0)], HUGE_INPUT) == "discarded"
 
 
 @pytest.mark.parametrize("name,values", NATIVE_REGRESSIONS, ids=[f"{n}-{v[-1][0]}" for n, v in NATIVE_REGRESSIONS])

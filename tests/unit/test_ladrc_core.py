@@ -668,8 +668,8 @@ DIVERGE_CASES = {
 @pytest.mark.parametrize("case", list(DIVERGE_CASES), ids=list(DIVERGE_CASES))
 def test_divergence_refused(lib, adapter, B_cal, rng, case):
     """The observer state no longer finite (with finite inputs): refused with the adapter's
-    message and nothing changes. The C checks z and u, the adapter only u (which the clip keeps
-    finite while z is already infinite), so the C refuses at the adapter's step or one before."""
+    message and nothing changes. Both check z, u and the unsaturated command entry by entry, so
+    they refuse at the same step."""
     observer, kw, big = DIVERGE_CASES[case]
     p = raw(observer=observer, **kw)
     py, c = PyAdapter(adapter, p, B_cal), CLaw(lib)
@@ -694,7 +694,7 @@ def test_divergence_refused(lib, adapter, B_cal, rng, case):
             if k_c is not None and k_py is not None:
                 break
     assert k_py is not None, "the Python adapter did not diverge"
-    assert k_c is not None and k_py - 1 <= k_c <= k_py
+    assert k_c is not None and k_c == k_py
     assert m_c == f"the controller state is not finite after the step from t = {k_c * H:.6g} s (the loop is " \
                   "unstable: check omega_o, omega_c, the observer form and the model B)"
     assert m_py == m_c.replace(f"{k_c * H:.6g}", f"{k_py * H:.6g}")

@@ -14,7 +14,7 @@ from typing import Dict, Iterator, List, Mapping, Tuple
 
 import numpy as np
 
-from .params import Platform
+from .params import ParameterError, Platform
 
 __all__ = ["ParamSpec", "PLATFORM_PARAMETERS", "B_PARAMETERS", "platform_values", "platform_from_values",
            "scalar_names", "scalars", "INERTIA_PARAMETERS"]
@@ -107,7 +107,20 @@ def platform_from_values(values: Mapping[str, np.ndarray], defaults: Platform | 
         if p.name in values:
             v = np.asarray(values[p.name], dtype=float).reshape(p.shape)
             _set(d, p.path, v.item() if p.shape == () else v.tolist())
-    return Platform.from_dict(d)
+    try:
+        return Platform.from_dict(d)
+    except ParameterError as e:
+        # Platform checks some table parameters as one (leg.lower.inertia = [axial, transverse]): name the
+        # table parameter that is out of range, as the FMUs' users know it
+        parts = [p for p in PLATFORM_PARAMETERS if p.name.startswith(e.name + "_")]
+        if any(p.name == e.name for p in PLATFORM_PARAMETERS) or not parts:
+            raise
+        def bad(p):
+            v = np.asarray(values.get(p.name, np.nan), dtype=float)
+            return not (np.all(np.isfinite(v)) and np.all(v >= 0.0))
+        culprit = next((p for p in parts if p.name in values and bad(p)), parts[0])
+        value = np.asarray(values.get(culprit.name, np.nan), dtype=float)
+        raise ParameterError(culprit.name, value.item() if value.size == 1 else value.tolist(), e.valid) from None
 
 
 def scalar_names(specs=PLATFORM_PARAMETERS, prefix: str = "") -> List[str]:
