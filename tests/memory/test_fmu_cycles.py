@@ -8,10 +8,13 @@ set size is read after cycle ``first`` and after the last cycle; a leak of a few
 kilobytes per cycle (an instance, a Python slave, a log queue, a ``sys.path`` entry)
 would show as megabytes over the cycles between them.
 
-Measured on the project's VM (2 vCPUs), 1000 cycles, growth from cycle 100 to 1000:
-StewartPlatform 0.48 MiB (68 ms/cycle: its initialization linearizes the plant),
-LADRC 0.01 MiB (6.7 ms), BaseExcitation 0.60 MiB (5.2 ms), StewartPlatformNative
-0.67 MiB (3.1 ms), LADRCNative 0.71 MiB (1.5 ms). The same cycles with the binary
+Measured on the project's VM (2 vCPUs), 1000 cycles, growth from cycle 100 to 1000,
+each FMU in a fresh process / all five in one pytest process (``-m slow``):
+StewartPlatform 0.48 / 0.80 MiB (68 / 45 ms per cycle: its initialization linearizes
+the plant), LADRC 0.01 / 0.00 MiB (6.7 / 4.7 ms), BaseExcitation 0.60 / 0.00 MiB
+(5.2 / 1.9 ms), StewartPlatformNative 0.67 / 0.00 MiB (3.1 / 1.1 ms), LADRCNative
+0.71 / 0.00 MiB (1.5 / 1.1 ms); the 1000 cycles of the five took 54 s in pytest, 85 s
+on a busier machine, so they are ``slow``. The same cycles with the binary
 kept loaded (``fmi2FreeInstance`` without unloading) grow 0.0 MiB for the native FMUs
 over 3000 cycles, and tracemalloc sees no growth of the Python heap for the Python
 ones: the growth above is fmpy's and the allocator's, and it levels off.
@@ -108,5 +111,5 @@ def test_300_cycles(extracted, name):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PYTHON_FMUS + NATIVE_FMUS)
 def test_1000_cycles(extracted, name):
-    """1000 cycles of each FMU (about 85 s for the five, 68 of them the plant's)."""
+    """1000 cycles of each FMU (54 to 85 s for the five, most of it the plant's)."""
     check(extracted, name, 1000, 100)

@@ -7,10 +7,13 @@ minute: from minute 1 to minute 10 neither the peak nor the current resident set
 grow by more than a few MiB, and the file must hold every row, the last at exactly
 t = 600.0 s (time is an integer step count in the master, never a sum).
 
-Measured on the project's VM (2 vCPUs, other jobs running): 66 s of stepping, peak RSS
-97.8 MiB at 1 min and 100.4 MiB at 10 min (+2.66 MiB, one rise between minutes 8 and
-9; the current RSS stayed at 97.7 MiB), an 833 MiB file of 1,200,001 rows x 91
-columns. With the CSV recorder (``--recorder csv``): 113 s, peak 99.3 -> 100.0 MiB.
+Measured on the project's VM (2 vCPUs, other jobs running), twice: 66 s of stepping,
+peak RSS 97.8 MiB at 1 min and 100.4 MiB at 10 min (+2.66 MiB, one rise between
+minutes 8 and 9; the current RSS stayed at 97.7 MiB); and in this test 31 s, peak and
+RSS 96.9 MiB from minute 1 to 10 (+0.00 MiB). Both wrote an 833 MiB file of 1,200,001
+rows x 91 columns. With the CSV recorder (``--recorder csv``): 113 s, peak 99.3 ->
+100.0 MiB (the current RSS 80.0 -> 87.0 MiB, below the first minute's peak: see
+benchmarks/README.md).
 """
 from __future__ import annotations
 
