@@ -102,7 +102,8 @@ from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBi
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
 from .model_exchange import ModelExchangeInstance, component_settings
-from .parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
+from .parameters import (assignments_from_mapping, assignments_from_sets, convert_value, resolve_values,
+                         start_value_problems)
 from .recording import BusLayout, MemoryRecorder, Observer
 from .ssp import FMU_MIME_TYPE, SSPPackage, SystemStructure, binding_assignments, load_parameter_sets, read_ssd
 
@@ -343,6 +344,13 @@ class Simulation:
                                  f"{'with' if md.coSimulation is not None else 'without'} co-simulation and "
                                  f"{'with' if md.modelExchange is not None else 'without'} model exchange; "
                                  "this master runs FMI 2.0 co-simulation and model-exchange FMUs")
+            bad_starts = start_value_problems(md)
+            if bad_starts:
+                raise CosimError(f"component {comp.name!r}: the model description of {comp.source} is invalid: "
+                                 + "; ".join(bad_starts[:5]) + (f" (and {len(bad_starts) - 5} more)" if
+                                                                len(bad_starts) > 5 else "")
+                                 + ". Fix the FMU's export (FMPy's validation, `stewart-cosim validate FMU`, "
+                                 "reports the same)")
             self.model_descriptions[comp.name] = md
         # which components the master integrates (FMI 2.0 model exchange), and how (cosim.model_exchange)
         unknown = sorted(set(self._model_exchange_option) - set(self.component_names))

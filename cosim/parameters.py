@@ -30,7 +30,7 @@ from .errors import ParameterBindingError
 from .ssp import ParameterAssignment, ParameterSet, SystemStructure, split_hierarchical_name
 
 __all__ = ["ResolvedValue", "resolve_values", "convert_value", "settable", "assignments_from_mapping",
-           "assignments_from_sets", "parse_set_options"]
+           "assignments_from_sets", "parse_set_options", "start_value_problems"]
 
 _log = logging.getLogger("cosim.parameters")
 
@@ -106,15 +106,18 @@ def convert_value(value: Any, target_type: str, source_type: Optional[str] = Non
             raise ValueError("a Boolean value cannot set a Real variable")
         if not isinstance(value, numbers.Real):
             raise ValueError(f"{value!r} is not a number")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an int beyond the double range
+            raise ValueError(f"{_short(value)} is too large for a Real (a double: |x| < 1.8e308)") from None
     if target_type in ("Integer", "Enumeration"):
         if is_bool or source_type == "Boolean":
             raise ValueError(f"a Boolean value cannot set an {target_type} variable")
         if isinstance(value, numbers.Integral):
-            return int(value)
+            return _int32(int(value), target_type)
         if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-            return int(value)
-        raise ValueError(f"{value!r} is not an integer")
+            return _int32(int(value), target_type)
+        raise ValueError(f"{_short(value)} is not an integer")
     if target_type == "Boolean":
         if isinstance(value, bool) or getattr(getattr(value, "dtype", None), "kind", None) == "b":
             return bool(value)
@@ -128,6 +131,24 @@ def convert_value(value: Any, target_type: str, source_type: Optional[str] = Non
     raise ValueError(f"variables of type {target_type} cannot be set")
 
 
+#: the range of FMI 2.0's fmi2Integer (a C int)
+INT32_MIN, INT32_MAX = -2 ** 31, 2 ** 31 - 1
+
+
+def _int32(value: int, target_type: str) -> int:
+    """``value`` if an fmi2Integer holds it (ctypes would wrap it silently), else ValueError."""
+    if not INT32_MIN <= value <= INT32_MAX:
+        raise ValueError(f"{_short(value)} is outside the 32-bit range of an FMI {target_type} "
+                         f"({INT32_MIN} .. {INT32_MAX})")
+    return value
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, shortened for messages (a 400-digit number stays readable)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...{text[-8:]} ({len(text)} characters)"
+
+
 def _parse_int(s: str) -> int:
     try:
         return int(s)
@@ -136,6 +157,24 @@ def _parse_int(s: str) -> int:
         if f.is_integer():
             return int(f)
         raise ValueError(f"{s!r} is not an integer") from None
+
+
+def start_value_problems(model_description) -> List[str]:
+    """Start values of a model description that do not read as their variable's type.
+
+    FMPy (``validate=False``) keeps a start value as the text of the XML attribute;
+    the master converts start values when it uses them. One sentence per bad
+    variable, naming it, its start value and why.
+    """
+    problems = []
+    for v in model_description.modelVariables:
+        if v.start is None or v.type not in ("Real", "Integer", "Enumeration", "Boolean"):
+            continue
+        try:
+            convert_value(v.start, v.type)
+        except ValueError as e:
+            problems.append(f"variable {v.name!r} has start={v.start!r}, not a valid {v.type}: {e}")
+    return problems
 
 
 def assignments_from_sets(sets: Sequence[ParameterSet], component_names: Sequence[str]) -> List[ParameterAssignment]:
