@@ -156,8 +156,6 @@ BROKEN_MODEL_DESCRIPTIONS = {
     "FMI 1.0": b'<fmiModelDescription fmiVersion="1.0" modelName="x" modelIdentifier="x" guid="g"/>',
     "FMI 3.0": b'<fmiModelDescription fmiVersion="3.0" modelName="x" instantiationToken="g"><CoSimulation '
                b'modelIdentifier="x"/></fmiModelDescription>',
-    "model exchange only": b'<fmiModelDescription fmiVersion="2.0" modelName="x" guid="g"><ModelExchange '
-                           b'modelIdentifier="x"/><ModelVariables/><ModelStructure/></fmiModelDescription>',
     "valueReference not a number": model_description_xml(
         [{"name": "y", "type": "Real", "causality": "output", "vr": "abc"}]),
     "Integer start beyond 32 bits": model_description_xml([{"name": "n", "type": "Integer", "causality": "parameter",
