@@ -1,4 +1,8 @@
-"""The fixed-step co-simulation master: an SSP system of FMI 2.0 co-simulation (and model-exchange) FMUs over FMPy.
+"""The fixed-step co-simulation master: an SSP system of FMI 2.0 and FMI 3.0 co-simulation (and FMI 2.0
+model-exchange) FMUs over FMPy.
+
+FMI 3.0 components run through an adapter that presents them as FMI 2.0 ones
+(:mod:`cosim.fmi3`, chosen in :mod:`cosim.components`).
 
 Lifecycle (:class:`Simulation`), in the manner of libcosim's
 ``setup() -> initialize() -> do_step()``:
@@ -99,6 +103,7 @@ from .coupling import (Endpoint, Link, close_matches, dataflow_order, resolve_co
                        unconnected_inputs, variable_unit)
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
+from .components import create_instance, master_view
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
 from .model_exchange import ModelExchangeInstance, component_settings
@@ -339,11 +344,13 @@ class Simulation:
             except Exception as e:
                 raise CosimError(f"component {comp.name!r}: cannot read the model description of "
                                  f"{comp.source}: {e}") from e
+            md = master_view(comp.name, comp.source, md)  # FMI 3.0 co-simulation: seen as FMI 2.0 (cosim.fmi3)
             if md.fmiVersion != "2.0" or (md.coSimulation is None and md.modelExchange is None):
                 raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
                                  f"{'with' if md.coSimulation is not None else 'without'} co-simulation and "
                                  f"{'with' if md.modelExchange is not None else 'without'} model exchange; "
-                                 "this master runs FMI 2.0 co-simulation and model-exchange FMUs")
+                                 "this master runs FMI 2.0 co-simulation and model-exchange FMUs, and FMI 3.0 "
+                                 "co-simulation FMUs")
             bad_starts = start_value_problems(md)
             if bad_starts:
                 raise CosimError(f"component {comp.name!r}: the model description of {comp.source} is invalid: "
@@ -689,9 +696,9 @@ class Simulation:
         self._k = 0
         try:
             if not reuse:
-                self._instances = [FMUInstance(c.name, self.model_descriptions[c.name],
-                                               self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
-                                               self._log_capacity, out_of_process=c.name in self._instance_dirs)
+                self._instances = [create_instance(c.name, self.model_descriptions[c.name],
+                                                   self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
+                                                   self._log_capacity, out_of_process=c.name in self._instance_dirs)
                                    if c.name not in self.model_exchange else
                                    ModelExchangeInstance(c.name, self.model_descriptions[c.name],
                                                          self._unzipdirs[c.source], self._log_capacity,

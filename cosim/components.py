@@ -1,0 +1,54 @@
+"""Which adapter runs a co-simulation component: FMI 2.0 as it is, FMI 3.0 through :mod:`cosim.fmi3`.
+
+The master reads every FMU's model description with ``fmpy.read_model_description``
+and hands it to :func:`master_view`, which returns what the master works with: an FMI
+3.0 co-simulation description becomes its FMI 2.0 view
+(:func:`cosim.fmi3.flat_model_description`), anything else is returned as it is for the
+master's own check (FMI 2.0 co-simulation and model exchange). :func:`create_instance`
+makes the instance object of a co-simulation component for that view:
+:class:`cosim.instance.FMUInstance` for FMI 2.0, :class:`cosim.fmi3.FMI3Instance` for
+FMI 3.0. (FMI 2.0 model-exchange components are the master's
+:class:`cosim.model_exchange.ModelExchangeInstance`.)
+"""
+from __future__ import annotations
+
+from .errors import CosimError
+from .instance import FMUInstance
+
+__all__ = ["master_view", "create_instance"]
+
+
+def master_view(component: str, source: str, md):
+    """The model description the master uses for ``component`` (FMU ``source``).
+
+    Raises
+    ------
+    CosimError
+        For an FMI 3.0 FMU without co-simulation, or one using what the adapter cannot
+        run (:class:`cosim.fmi3.UnsupportedFMI3Error`), naming the component.
+    """
+    version = md.fmiVersion or "?"
+    if not version.startswith("3."):
+        return md
+    if md.coSimulation is None:
+        kinds = [k for k, i in (("model exchange", md.modelExchange),
+                                ("scheduled execution", getattr(md, "scheduledExecution", None))) if i is not None]
+        raise CosimError(f"component {component!r}: {source} is FMI {version} "
+                         f"({' and '.join(kinds) or 'no interface type'}, no co-simulation); this master runs FMI 3.0 "
+                         "FMUs as co-simulation only")
+    from .fmi3 import flat_model_description
+
+    return flat_model_description(component, md)
+
+
+def create_instance(name: str, md, unzipdir: str, log_capacity: int = 500,
+                    out_of_process: bool = False) -> FMUInstance:
+    """The instance object of a co-simulation component, for a description from :func:`master_view`."""
+    from .fmi3 import FlatModelDescription, FMI3Instance
+
+    if isinstance(md, FlatModelDescription):
+        if out_of_process:
+            raise CosimError(f"component {name!r} is an FMI 3.0 FMU: it cannot run out of process (the proxy of "
+                             "cosim.proxy speaks FMI 2.0); run it in the master's process")
+        return FMI3Instance(name, md, unzipdir, log_capacity)
+    return FMUInstance(name, md, unzipdir, log_capacity, out_of_process=out_of_process)
