@@ -222,7 +222,11 @@ def check_fmu(path: Path | str) -> List[str]:
         md = read_model_description(str(path))
         ext = {"linux": ".so", "win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
         kind = md.coSimulation or md.modelExchange
-        binary = f"binaries/{_platform_dir()}/{kind.modelIdentifier}{ext}"
+        if md.fmiVersion.startswith("3."):  # FMI 3.0 names the folder by a platform tuple (x86_64-linux)
+            from fmpy import platform_tuple as arch
+        else:
+            arch = _platform_dir()
+        binary = f"binaries/{arch}/{kind.modelIdentifier}{ext}"
         with zipfile.ZipFile(path) as z:
             if binary not in z.namelist():
                 problems.append(f"{path}: no binary {binary} for this platform ({platform.platform()})")

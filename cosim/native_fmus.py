@@ -6,7 +6,9 @@ description, so the two are interchangeable in an SSP by the component's
 ``source`` alone. Its binary is
 
 - ``fmus/native/fmi2_native.c``: the FMI 2.0 co-simulation layer (state machine,
-  value access rules, discard without a trace, FMU state as plain-data copies);
+  value access rules, discard without a trace, FMU state as plain-data copies), or
+  ``fmus/native/fmi3_native.c``, the FMI 3.0 one, whose array variables group the
+  twin's vector elements (:mod:`cosim.native_fmi3` writes its model description);
 - ``native_vars.h``: the variable table, written here from the model description;
 - the model: ``plant_model.c`` (RK4 substeps over the dynamics generated from the
   numpy model by :mod:`stewart_model.codegen`) or ``ladrc_model.c`` (the LADRC law,
@@ -49,6 +51,7 @@ class NativeSource:
     #: "co-simulation", or "model-exchange": the layer compiled with NATIVE_MODEL_EXCHANGE
     #: (fmi2_native_me.c), the model's model_me_* functions, state variables in the model description
     kind: str = "co-simulation"
+    fmi: str = "2.0"  #: FMI version of the FMU: "2.0" (fmi2_native.c) or "3.0" (fmi3_native.c, array variables)
 
 
 def _vendor_renames() -> Dict[str, tuple]:
@@ -88,6 +91,16 @@ NATIVE_SOURCES: Dict[str, NativeSource] = {
         "the nonlinear dynamics generated from the Python model; inputs held as in the co-simulation FMU "
         "(forces constant, fourth-order Taylor base hold from the time the base motion is set)",
         defines={"NATIVE_MODEL_EXCHANGE": "1"}, kind="model-exchange"),
+    # FMI 3.0 co-simulation twins of the two (fmus/native/fmi3_native.c): the same model code, the
+    # vectors of one unit as array variables (leg.force of dimension 6, payload.inertia of 3 x 3, ...)
+    "StewartPlatformNative3": NativeSource(
+        "StewartPlatformNative3", "StewartPlatform", ("fmi3_native.c", "plant_model.c", "plant_core.c"),
+        "StewartPlatformNative as FMI 3.0 co-simulation (array variables): nonlinear dynamics generated from the "
+        "Python model, RK4 substeps, fourth-order Taylor base hold", fmi="3.0"),
+    "LADRCNative3": NativeSource(
+        "LADRCNative3", "LADRC", ("fmi3_native.c", "ladrc_model.c", "ladrc_core.c", "plant_core.c"),
+        "LADRCNative as FMI 3.0 co-simulation (array variables): six-channel LADRC with decoupling u = B^-1 U",
+        fmi="3.0"),
 }
 
 #: C files a layer includes rather than compiles (shipped in sources/, part of the fingerprint)
@@ -328,10 +341,15 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
         except ImportError as e:
             raise BuildError(f"native FMU {name}: the dynamics generator needs CasADi ({e}); pip install casadi") from e
         generated = list(gen.paths)
-    c_sources = [NATIVE_DIR / f for f in src.sources] + [FMI2_BASE[0]]
-    included = [NATIVE_DIR / f for f in INCLUDED_SOURCES]
+    fmi3 = src.fmi.startswith("3")
+    base = [] if fmi3 else [FMI2_BASE[0]]
+    base_h = [] if fmi3 else [FMI2_BASE[1]]
+    c_sources = [NATIVE_DIR / f for f in src.sources] + base
+    included = [] if fmi3 else [NATIVE_DIR / f for f in INCLUDED_SOURCES]
     h = hashlib.sha256()
-    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated:
+    if fmi3:
+        h.update(src.fmi.encode())
+    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + base_h + generated:
         h.update(f.name.encode() + f.read_bytes())
     with zipfile.ZipFile(twin) as z:
         h.update(z.read("modelDescription.xml"))
@@ -345,18 +363,29 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
             twin_names[int(sv.get("valueReference"))] = sv.get("name")
     (work / "native_vars.h").write_text(vars_header(root, name, guid, twin_names))
     (work / "platform_params.h").write_text(_platform_offsets())
+    headers = [work / "native_vars.h", work / "platform_params.h"]
+    if fmi3:
+        from .native_fmi3 import fmi3_model_description, fmi3_variables, vars3_header
+
+        groups = fmi3_variables(root, name)
+        (work / "native_vars3.h").write_text(vars3_header(groups, len(root.find("ModelVariables")), name))
+        headers.append(work / "native_vars3.h")
+        md_xml = _xml(fmi3_model_description(root, groups))
+    else:
+        md_xml = _xml(root)
     gen_c = [p for p in generated if p.suffix == ".c"]
     lib = compile_shared(c_sources + gen_c, work / "lib", name,
-                         include_dirs=[work, NATIVE_DIR, FMI2_BASE[0].parent, fmi_headers("2")]
+                         include_dirs=[work, NATIVE_DIR, FMI2_BASE[0].parent, fmi_headers("3" if fmi3 else "2")]
                          + sorted({p.parent for p in generated}),
                          libraries=["m"], defines=src.defines)
     fmu = out_dir / f"{name}.fmu"
-    files = {"modelDescription.xml": _xml(root),
-             f"binaries/{_platform_dir()}/{name}{'.dylib' if sys.platform == 'darwin' else '.so'}": lib.read_bytes()}
-    for f in (c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + [FMI2_BASE[1]] + generated
-              + [work / "native_vars.h", work / "platform_params.h"]):
+    arch = _fmi3_platform() if fmi3 else _platform_dir()
+    files = {"modelDescription.xml": md_xml,
+             f"binaries/{arch}/{name}{'.dylib' if sys.platform == 'darwin' else '.so'}": lib.read_bytes()}
+    for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + base_h + generated + headers:
         files[f"sources/{f.name}"] = f.read_bytes()
-    files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c], src.defines).encode()
+    files["sources/README.txt"] = _native_readme(name, [f.name for f in c_sources + gen_c], src.defines,
+                                                 src.fmi).encode()
     tmp = fmu.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         for arc, data in files.items():
@@ -372,10 +401,19 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     return fmu
 
 
-def _native_readme(name: str, c_files: List[str], defines: Optional[Dict[str, str]] = None) -> str:
+def _fmi3_platform() -> str:
+    """FMI 3.0's platform tuple for binaries/ (``x86_64-linux``, ``aarch64-darwin`` ...), as fmpy looks it up."""
+    from fmpy import platform_tuple
+
+    return platform_tuple
+
+
+def _native_readme(name: str, c_files: List[str], defines: Optional[Dict[str, str]] = None, fmi: str = "2.0") -> str:
     d = "".join(f"-D{k}={v} " for k, v in sorted((defines or {}).items()))
-    return (f"{name}: C sources of this FMU (stewart-cosim). Compile for another platform with the FMI 2.0 headers:\n\n"
-            f"    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden {d}-I. -I<FMI 2.0 headers> {' '.join(c_files)} \\\n"
+    return (f"{name}: C sources of this FMU (stewart-cosim). Compile for another platform with the FMI {fmi} "
+            "headers:\n\n"
+            f"    cc -O2 -std=c99 -fPIC -shared -fvisibility=hidden {d}-I. -I<FMI {fmi} headers> "
+            f"{' '.join(c_files)} \\\n"
             f"       -o ../binaries/<platform>/{name}.so -lm\n\n"
             "stewart_dynamics*.c are generated from the Python model (stewart_model.codegen, CasADi); the rest is "
             "written for stewart-cosim. libc and libm only.\n")
