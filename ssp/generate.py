@@ -81,6 +81,13 @@ VARIANTS = {
     "me_plant.ssd": ({"plant": "StewartPlatformNativeME"},
                      "stewart-cosim default system with the plant as FMI 2.0 model exchange (StewartPlatformNativeME), "
                      "integrated by the master: RK4, one substep per communication step, as the co-simulation plant"),
+    "fmi3_controller.ssd": ({"controller": "LADRCNative3"},
+                            "stewart-cosim default system with the controller as an FMI 3.0 co-simulation FMU "
+                            "(LADRCNative3: the native LADRC, array variables)"),
+    "fmi3.ssd": ({"plant": "StewartPlatformNative3", "controller": "LADRCNative3",
+                  "excitation": "BaseExcitationNative"},
+                 "stewart-cosim native system with the plant and the controller as FMI 3.0 co-simulation FMUs "
+                 "(StewartPlatformNative3, LADRCNative3; the excitation BaseExcitationNative stays FMI 2.0)"),
 }
 
 #: variant -> {component: the org.stewart-cosim ModelExchange annotation's settings} (cosim.model_exchange)

@@ -1,0 +1,77 @@
+"""FMI 3.0 in the system: variant SSDs whose controller (``ssp/fmi3_controller.ssd``) or plant and
+controller (``ssp/fmi3.ssd``) are the native FMUs exported as FMI 3.0 co-simulation (``LADRCNative3``,
+``StewartPlatformNative3``: array variables such as ``leg.force`` of dimension 6). The SSDs connect
+``leg.force[3]`` and the like, as for FMI 2.0; the master's FMI 3.0 adapter (``cosim.fmi3``) maps them
+to array elements. Both are mixed FMI 2.0 / 3.0 systems (the excitation, and in the first the plant, are
+FMI 2.0), and each gives the numbers of its FMI 2.0 native twin system (same C arithmetic) for the
+paper's Fig. 7 sine and Fig. 8 shock, under both schemes.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.system import SSP_SOURCE, runnable_ssp
+
+pytestmark = pytest.mark.fmu
+
+POSE = [f"plant.payload.pose[{i}]" for i in range(1, 7)]
+FORCE = [f"controller.leg.force[{i}]" for i in range(1, 7)]
+ESTIMATE = [f"controller.estimate.{q}[{i}]" for q in ("pose", "disturbance") for i in range(1, 7)]
+LEG = [f"plant.leg.length[{i}]" for i in range(1, 7)]
+NAMES = POSE + FORCE + ESTIMATE + LEG
+#: FMI 3.0 variant -> its FMI 2.0 twin (the same C models behind the other FMI layer)
+VARIANTS = {"fmi3_controller.ssd": "native_controller.ssd", "fmi3.ssd": "native.ssd"}
+SCENARIOS = {"fig7-sine": ("sine_60.6", 0.5), "fig8-shock": ("shock", 0.3)}
+
+
+@pytest.fixture(scope="module")
+def build_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("fmi3_variants")
+
+
+def _run(build_dir, ssd, parameter_set, stop_time, scheme):
+    r = runnable_ssp(SSP_SOURCE / ssd, build_dir=build_dir)
+    return cosim.simulate_ssp(r.path, stop_time=stop_time, step_size=5e-4, parameter_set=parameter_set,
+                              ssd_name=r.ssd_name, scheme=scheme, output=NAMES)
+
+
+@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("scenario", list(SCENARIOS), ids=list(SCENARIOS))
+@pytest.mark.parametrize("variant", list(VARIANTS), ids=[v[:-4] for v in VARIANTS])
+def test_the_fmi3_variant_gives_its_fmi2_twins_numbers(build_dir, variant, scenario, scheme):
+    parameter_set, stop_time = SCENARIOS[scenario]
+    fmi2 = _run(build_dir, VARIANTS[variant], parameter_set, stop_time, scheme)
+    fmi3 = _run(build_dir, variant, parameter_set, stop_time, scheme)
+    assert len(fmi3["time"]) == len(fmi2["time"]) == round(stop_time / 5e-4) + 1
+    for n in NAMES:
+        scale = np.abs(fmi2[n]).max()
+        assert np.abs(fmi3[n] - fmi2[n]).max() <= 1e-12 * max(scale, 1e-300), n
+    assert np.abs(fmi2["controller.leg.force[3]"]).max() > 1e-3, "the controller must act for the test to mean much"
+
+
+def test_the_master_sees_array_elements_as_fmi2_scalars(build_dir):
+    r = runnable_ssp(SSP_SOURCE / "fmi3.ssd", build_dir=build_dir)
+    # one element of an FMI 3.0 array parameter set: the FMU gets the whole array, the others unchanged
+    with cosim.Simulation(r.path, ssd_name=r.ssd_name, start_values={"plant.leg.damping[3]": 7.25}) as sim:
+        md = sim.model_descriptions["controller"]
+        assert md.fmi3.fmiVersion == "3.0"
+        force = {v.name: v for v in md.modelVariables if v.name.startswith("leg.force[")}
+        assert sorted(force) == [f"leg.force[{i}]" for i in range(1, 7)]
+        assert {v.unit for v in force.values()} == {"N"} and {v.causality for v in force.values()} == {"output"}
+        arrays = {v.variable.name: v.shape for v in md.fmi3_variables if v.shape}
+        assert arrays["leg.force"] == (6,) and arrays["model.payload.inertia"] == (3, 3)
+        # B's rows differ in unit (1/kg, 1/(kg.m)): FMI 3.0 gives an array one unit, so B stays 36 scalars
+        assert "B" not in arrays and any(v.variable.name == "B[4,1]" for v in md.fmi3_variables)
+        damping = sim.model_descriptions["plant"].fmi3_variables
+        assert next(v for v in damping if v.variable.name == "leg.damping").shape == (6,)
+        default = float(next(v for v in sim.model_descriptions["plant"].modelVariables
+                             if v.name == "leg.damping[2]").start)
+        sim.advance(20)
+        inst = next(i for i in sim._instances if i.name == "controller")
+        assert inst.native_pointers is False and inst.fmi_version == "3.0"
+        assert sim.get_value("plant.leg.damping[3]") == 7.25
+        assert sim.get_value("plant.leg.damping[2]") == default != 7.25
+        sim.set_value("controller.omega_c", 300.0)  # a tunable scalar in step mode
+        assert sim.get_value("controller.omega_c") == 300.0
