@@ -157,17 +157,17 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
             aliases.append(v)
             continue
         where = f"component {component!r}: variable {v.name!r} (value reference {v.valueReference}, {v.type})"
-        if v.type in _REFUSED:
-            raise UnsupportedFMI3Error(f"{where}: {_REFUSED[v.type]} by this master; use an FMU without it or "
-                                       "leave the component out")
-        if v.clocks:
-            raise UnsupportedFMI3Error(f"{where}: clocked variables (clocks=...) are not supported by this master")
         if v.causality == "structuralParameter":
             if v.valueReference in dimension_vrs and v.variability in ("fixed", "constant"):
                 continue  # fixes an array's dimension at its start value; not exposed
             raise UnsupportedFMI3Error(
                 f"{where}: structural parameters are supported only as fixed array dimensions (configuration "
                 "mode is not used); this one is not the dimension of an array")
+        if v.type in _REFUSED:
+            raise UnsupportedFMI3Error(f"{where}: {_REFUSED[v.type]} by this master; use an FMU without it or "
+                                       "leave the component out")
+        if v.clocks:
+            raise UnsupportedFMI3Error(f"{where}: clocked variables (clocks=...) are not supported by this master")
         if v.type not in _TYPES:
             raise UnsupportedFMI3Error(f"{where}: type {v.type} is not supported by this master")
         fmi2_type, dtype, _ = _TYPES[v.type]

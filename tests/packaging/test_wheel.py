@@ -238,8 +238,9 @@ def test_build_writes_into_the_working_folder(sides):
     for side in out.values():
         _ok(side, "build")
         assert sorted(p.name for p in (side.cwd / "build" / "fmus").glob("*.fmu")) == \
-            ["BaseExcitation.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCVendor.fmu", "StewartPlatform.fmu",
-             "StewartPlatformNative.fmu", "StewartPlatformNativeME.fmu"]
+            ["BaseExcitation.fmu", "BaseExcitationNative.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCNative3.fmu",
+             "LADRCVendor.fmu", "StewartPlatform.fmu", "StewartPlatformNative.fmu", "StewartPlatformNative3.fmu",
+             "StewartPlatformNativeME.fmu"]
         assert (side.cwd / "build" / "StewartIsolation.ssp").is_file()
         with zipfile.ZipFile(side.cwd / "build" / "fmus" / "StewartPlatform.fmu") as z:
             names = z.namelist()

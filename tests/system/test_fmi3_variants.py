@@ -75,3 +75,14 @@ def test_the_master_sees_array_elements_as_fmi2_scalars(build_dir):
         assert sim.get_value("plant.leg.damping[2]") == default != 7.25
         sim.set_value("controller.omega_c", 300.0)  # a tunable scalar in step mode
         assert sim.get_value("controller.omega_c") == 300.0
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS), ids=[v[:-4] for v in VARIANTS])
+def test_the_fmi3_variant_differs_from_the_default_in_component_sources_alone(variant):
+    from cosim.ssp import read_ssd
+
+    default, other = read_ssd(SSP_SOURCE / "SystemStructure.ssd"), read_ssd(SSP_SOURCE / variant)
+    assert other.system.connections == default.system.connections
+    for a, b in zip(default.system.components, other.system.components):
+        assert (a.name, a.connectors, a.parameter_bindings) == (b.name, b.connectors, b.parameter_bindings)
+    assert {c.source for c in other.system.components if c.source.endswith("3.fmu")}
