@@ -86,3 +86,21 @@ def test_the_fmi3_variant_differs_from_the_default_in_component_sources_alone(va
     for a, b in zip(default.system.components, other.system.components):
         assert (a.name, a.connectors, a.parameter_bindings) == (b.name, b.connectors, b.parameter_bindings)
     assert {c.source for c in other.system.components if c.source.endswith("3.fmu")}
+
+
+def test_units_of_fmi3_arrays_are_checked_as_for_fmi2(build_dir, tmp_path):
+    """A connector that declares the wrong unit for an element of an FMI 3.0 array is refused, naming it."""
+    import shutil
+
+    from cosim.errors import ConnectionCheckError
+
+    folder = tmp_path / "ssp"
+    shutil.copytree(SSP_SOURCE, folder)
+    text = (folder / "fmi3.ssd").read_text()
+    at = text.index('name="leg.force[1]"', text.index('<ssd:Component name="controller"'))
+    unit = text.index('unit="N"', at)
+    (folder / "fmi3.ssd").write_text(text[:unit] + 'unit="m"' + text[unit + len('unit="N"'):])
+    r = runnable_ssp(folder / "fmi3.ssd", build_dir=build_dir)
+    with pytest.raises(ConnectionCheckError) as e:
+        cosim.Simulation(r.path, ssd_name=r.ssd_name)
+    assert "connector controller.leg.force[1] declares unit 'm' but the FMU variable's unit is 'N'" in str(e.value)
