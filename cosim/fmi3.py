@@ -412,11 +412,25 @@ class FMI3Instance(FMUInstance):
         self._plans[key] = plan
         return plan
 
+    def _lookup(self, fast: Dict, op: str, t: str, vr, n: int, values) -> Any:
+        """The plan for a call, by the identity of its arrays (which the master allocates once and which the
+        entry keeps alive, so that no other object can take their identity), else by their content."""
+        entry = fast.get((id(vr), n, id(values)))
+        if entry is not None:
+            return entry[0]
+        plan = self._plan(op, t, vr, n, values)
+        if not isinstance(plan, int):
+            if len(fast) > 256:  # one-off requests (set_value, get_value) with arrays of their own
+                fast.clear()
+            fast[(id(vr), n, id(values))] = (plan, vr, values)
+        return plan
+
     def _getter(self, t: str):
         inst = self.component
+        fast: Dict = {}
 
         def get(_c, vr, n, values):
-            plan = self._plan("Get", t, vr, n, values)
+            plan = self._lookup(fast, "Get", t, vr, n, values)
             if isinstance(plan, int):
                 return plan
             if plan.direct is not None:
@@ -435,11 +449,19 @@ class FMI3Instance(FMUInstance):
 
     def _setter(self, t: str):
         inst = self.component
+        fast: Dict = {}
 
         def set_(_c, vr, n, values):
-            plan = self._plan("Set", t, vr, n, values)
+            plan = self._lookup(fast, "Set", t, vr, n, values)
             if isinstance(plan, int):
                 return plan
+            if plan.direct is not None:  # whole arrays in order: the caller's buffer goes to the FMU as it is
+                f, vr3, nvr, nv = plan.direct
+                s = f(inst, vr3, nvr, values, nv)
+                if s <= 1:
+                    _f, _v, _n, _b, _p, _nv, t3, sidx, req_k, in_buf = plan.groups[0]
+                    self._shadow[t3][sidx[in_buf]] = plan.view[req_k]
+                return s
             worst = 0
             for f, vr3, nvr, buf, ptr, nv, t3, sidx, req_k, in_buf in plan.groups:
                 shadow = self._shadow[t3]
