@@ -104,3 +104,17 @@ def test_units_of_fmi3_arrays_are_checked_as_for_fmi2(build_dir, tmp_path):
     with pytest.raises(ConnectionCheckError) as e:
         cosim.Simulation(r.path, ssd_name=r.ssd_name)
     assert "connector controller.leg.force[1] declares unit 'm' but the FMU variable's unit is 'N'" in str(e.value)
+
+
+def test_boolean_integer_and_string_values_reach_the_fmi3_fmus(build_dir):
+    """``passive`` sets the Boolean controller.active = false (no force); Int32 and String parameters set and
+    read back through the adapter."""
+    r = runnable_ssp(SSP_SOURCE / "fmi3.ssd", build_dir=build_dir)
+    start = {"plant.solver.substeps": 3, "controller.observer": "predictive"}
+    with cosim.Simulation(r.path, ssd_name=r.ssd_name, parameter_set="passive", start_values=start) as sim:
+        sim.advance(200)
+        assert sim.get_value("controller.active") is False
+        assert sim.get_value("plant.solver.substeps") == 3
+        assert sim.get_value("controller.observer") == "predictive"
+        assert all(sim.get_value(f) == 0.0 for f in FORCE)
+        assert abs(sim.get_value("plant.payload.pose[1]")) > 0
