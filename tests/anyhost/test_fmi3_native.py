@@ -1,11 +1,13 @@
 """The native FMUs as FMI 3.0 co-simulation (``LADRCNative3``, ``StewartPlatformNative3``): fmpy's
 validation (the FMI 3.0 schema and its checks), run by fmpy's own ``FMU3Slave`` (no project code in the
-loop) with the outputs of the FMI 2.0 native twin bit for bit, refusals with messages, and the master's
+loop) with the outputs of the FMI 2.0 native twin bit for bit, a plain C host (``tests/hosts/fmi3_host.c``)
+with an empty environment giving fmpy's numbers bit for bit, refusals with messages, and the master's
 adapter refusing what it does not support, naming component and variable."""
 from __future__ import annotations
 
 import subprocess
 import zipfile
+from pathlib import Path
 from ctypes import byref, c_bool, c_double, c_uint
 
 import numpy as np
@@ -185,3 +187,56 @@ def test_the_master_refuses_model_exchange_only_fmus_naming_the_component(fmus, 
     with pytest.raises(CosimError, match=r"component 'ctrl': x.fmu is FMI 3.0 \(no interface type\); this master "
                                          r"runs FMI 2.0 and FMI 3.0 co-simulation FMUs"):
         master_view("ctrl", "x.fmu", md)
+
+
+# --------------------------------------------------------------------------- a plain C host
+def _fmpy_replay(fmu, tmp, in_vrs, out_vr, n_out, steps, h):
+    """What ``tests/hosts/fmi3_host.c`` does, under fmpy's FMU3Slave."""
+    s = _Raw3(fmu, tmp)
+    s.f.enterInitializationMode(startTime=0.0)
+    s.f.exitInitializationMode()
+    rows = []
+    for k in range(steps):
+        if in_vrs:
+            s.f.setFloat64(in_vrs, [((k % 7) - 3) * 1e-5 * (i + 1) for i in range(len(in_vrs))])
+        s.f.doStep(k * h, h)
+        rows.append(s.f.getFloat64([out_vr], nValues=n_out))
+    s.f.terminate()
+    s.f.freeInstance()
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("component,inputs,output", [
+    ("controller", [f"payload.pose[{i}]" for i in range(1, 7)], "leg.force"),
+    ("plant", [], "leg.length"),
+], ids=["controller", "plant"])
+def test_a_plain_c_host_with_an_empty_environment_gives_fmpys_numbers(fmus, component, inputs, output, tmp_path):
+    from fmpy import extract, platform_tuple
+
+    from cosim.native import CompilerNotFound, fmi_headers, find_compiler
+
+    try:
+        cc = find_compiler()
+    except CompilerNotFound as e:
+        pytest.skip(str(e))
+    host = tmp_path / "fmi3_host"
+    src = Path(__file__).resolve().parent.parent / "hosts" / "fmi3_host.c"
+    subprocess.run([*cc.command, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers('3')}", str(src),
+                    "-o", str(host), "-ldl"], check=True, capture_output=True)
+    fmu = fmus[component][0]
+    folder = Path(extract(str(fmu), str(tmp_path / "fmu")))
+    s = _Raw3(fmu, tmp_path / "probe")
+    in_vrs = [s.vr(n) for n in inputs]
+    out = s.vars[output]
+    s.f.freeInstance()
+    steps, h = 400, 5e-4
+    run = subprocess.run([str(host), str(folder), platform_tuple, s.md.coSimulation.modelIdentifier, s.md.guid,
+                          repr(h), str(steps), ",".join(map(str, in_vrs)), str(out.valueReference),
+                          str(out.shape[0])], env={}, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    got = np.array([[float(x) for x in line.split(",")] for line in run.stdout.splitlines()])
+    assert got.shape == (steps, 1 + out.shape[0])
+    assert np.array_equal(got[:, 0], (np.arange(steps) + 1) * h)
+    expected = _fmpy_replay(fmu, tmp_path / "replay", in_vrs, out.valueReference, out.shape[0], steps, h)
+    assert np.array_equal(got[:, 1:], expected)
+    assert np.ptp(expected) > 0, "nothing moves: the comparison would say little"
