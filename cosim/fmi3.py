@@ -189,8 +189,11 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
         for e, (name, start) in enumerate(zip(_element_names(v.name, shape), starts)):
             if fmi2_type == "Boolean" and start is not None:
                 start = "true" if start.lower() in ("true", "1") else "false"
+            description = v.description
+            if shape:
+                description = f"{description or v.name}, element {name[len(v.name) + 1:-1]} of the FMI 3.0 array"
             variables.append(ModelVariable(
-                name=name, valueReference=len(flat), type=fmi2_type, description=v.description,
+                name=name, valueReference=len(flat), type=fmi2_type, description=description,
                 causality=v.causality, variability=v.variability, initial=v.initial, declaredType=v.declaredType,
                 quantity=v.quantity, unit=v.unit, displayUnit=v.displayUnit, relativeQuantity=v.relativeQuantity,
                 min=v.min, max=v.max, nominal=v.nominal, unbounded=v.unbounded, start=start,

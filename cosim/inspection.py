@@ -260,6 +260,8 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
     """
     from fmpy import read_model_description
 
+    from .components import master_view
+
     package = SSPPackage(ssp)
     structure = read_ssd(package, ssd_name)
     comps = structure.system.components
@@ -268,12 +270,13 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
     with tempfile.TemporaryDirectory(prefix="cosim-params-") as scratch:
         for c in comps:
             try:
-                mds[c.name] = read_model_description(str(package.local_path(c.source, scratch)), validate=False)
+                md = read_model_description(str(package.local_path(c.source, scratch)), validate=False)
             except SSPError:
                 raise
             except Exception as e:
                 raise SSPError(f"component {c.name!r}: {c.source} is not a readable FMU: {e}",
                                file=structure.origin) from e
+            mds[c.name] = master_view(c.name, c.source, md)  # FMI 3.0: the master's view, names name[i]
 
     # the SSD's bindings, with their origin shortened to the .ssv member they come from
     prefixes = {}

@@ -22,7 +22,8 @@ from .build import BuildError
 __all__ = ["Fmi3Variable", "fmi3_variables", "vars3_header", "fmi3_model_description"]
 
 _INDEXED = re.compile(r"^(?P<base>.+)\[(?P<idx>\d+(?:,\d+)*)\]$")
-_ELEMENT = re.compile(r", element \d+(?:,\d+)*")
+#: the element part of an FMI 2.0 element's description (stewart_slavekit writes these)
+_ELEMENT = re.compile(r", (?:element \d+(?:,\d+)*|row \d+ column \d+)")
 _TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
 

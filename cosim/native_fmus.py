@@ -347,8 +347,8 @@ def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool 
     c_sources = [NATIVE_DIR / f for f in src.sources] + base
     included = [] if fmi3 else [NATIVE_DIR / f for f in INCLUDED_SOURCES]
     h = hashlib.sha256()
-    if fmi3:
-        h.update(src.fmi.encode())
+    if fmi3:  # the FMI 3.0 variables (and so the binary's table) follow from cosim/native_fmi3.py
+        h.update(src.fmi.encode() + Path(__file__).with_name("native_fmi3.py").read_bytes())
     for f in c_sources + included + sorted(NATIVE_DIR.glob("*.h")) + base_h + generated:
         h.update(f.name.encode() + f.read_bytes())
     with zipfile.ZipFile(twin) as z:

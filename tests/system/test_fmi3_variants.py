@@ -118,3 +118,22 @@ def test_boolean_integer_and_string_values_reach_the_fmi3_fmus(build_dir):
         assert sim.get_value("controller.observer") == "predictive"
         assert all(sim.get_value(f) == 0.0 for f in FORCE)
         assert abs(sim.get_value("plant.payload.pose[1]")) > 0
+
+
+def test_the_parameter_table_of_the_fmi3_system_is_the_fmi2_twins(build_dir):
+    """``stewart-cosim params`` lists an FMI 3.0 system under the master's names (``leg.damping[2]``): the
+    same parameters, values, units and sources as the FMI 2.0 native system."""
+    from cosim.inspection import parameter_table
+
+    tables = {}
+    for ssd in ("native.ssd", "fmi3.ssd"):
+        r = runnable_ssp(SSP_SOURCE / ssd, build_dir=build_dir)
+        tables[ssd] = parameter_table(r.path, ssd_name=r.ssd_name)["components"]
+    for comp, fmi2 in tables["native.ssd"].items():
+        fmi3 = tables["fmi3.ssd"][comp]
+        assert fmi3.keys() == fmi2.keys(), comp
+        def strip(row):  # descriptions differ (an array's), and the start values come from the other file
+            return {k: (v.replace("Native3.fmu", "Native.fmu") if k == "source" else v)
+                    for k, v in row.items() if k != "description"}
+        assert {n: strip(r) for n, r in fmi3.items()} == {n: strip(r) for n, r in fmi2.items()}, comp
+    assert tables["fmi3.ssd"]["plant"]["leg.damping[2]"]["unit"] == "N.s/m"
