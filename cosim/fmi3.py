@@ -49,7 +49,7 @@ from attrs import define, evolve, field
 from fmpy.model_description import ModelDescription, ModelVariable
 
 from .errors import CosimError, FMICallError
-from .instance import INSTANTIATED, FMUInstance
+from .instance import _VALUE_FUNCTIONS, INSTANTIATED, STEP_FAILED, STEPPING, TERMINATED, FMUInstance
 
 __all__ = ["FlatModelDescription", "FMI3Instance", "flat_model_description", "UnsupportedFMI3Error"]
 
@@ -76,6 +76,15 @@ _TYPES = {
 #: what the master's FMI 2.0 calls carry: fmi2Real is double, fmi2Integer and fmi2Boolean are int
 _FMI2_DTYPE = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 _FMI2_CTYPE = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
+#: the FMI 3.0 function behind each FMI 2.0 call the master makes (for the lifecycle record and errors)
+_FMI3_NAMES = {
+    "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+    "fmi2Terminate": "fmi3Terminate", "fmi2Reset": "fmi3Reset", "fmi2DoStep": "fmi3DoStep",
+    "fmi2FreeInstance": "fmi3FreeInstance",
+    **{f"fmi2{op}{t2}": f"fmi3{op}{t3}" for op in ("Get", "Set")
+       for t2, t3 in (("Real", "Float64"), ("Integer", "Int32"), ("Boolean", "Boolean"), ("String", "String"))},
+}
 _REFUSED = {
     "Binary": "Binary variables are not supported",
     "Clock": "clocks are not supported",
@@ -494,6 +503,28 @@ class FMI3Instance(FMUInstance):
             return self.fmi3[f"fmi3{op}String"](inst, vr3, n, ctypes.cast(values, POINTER(c_char_p)), n)
 
         return access
+
+    # ------------------------------------------------------------------ calls, under their FMI 3.0 names
+    def call(self, function: str, *args, time: Optional[float] = None, step_index: Optional[int] = None) -> int:
+        """As :meth:`FMUInstance.call`; the lifecycle and errors name the FMI 3.0 function that was called."""
+        status = self.functions[function](self.component, *args)
+        name = _FMI3_NAMES.get(function, function)
+        if function not in _VALUE_FUNCTIONS and function != "fmi2SetupExperiment":  # that one calls nothing
+            self.lifecycle.append(name)
+        if status > 1:
+            self.fail(name, status, time, step_index)
+        return status
+
+    def terminate(self, time: Optional[float] = None) -> None:
+        """``fmi3Terminate`` if the FMI state allows it (step mode, also after a discarded step)."""
+        if self.state in (STEPPING, STEP_FAILED):
+            status = self.functions["fmi2Terminate"](self.component)
+            self.lifecycle.append("fmi3Terminate")
+            if status > 1:
+                self.mark_failed(status)
+                self._logger.error("fmi3Terminate of %s returned status %s", self.name, status)
+            else:
+                self.state = TERMINATED
 
     # ------------------------------------------------------------------ end
     def free(self) -> None:

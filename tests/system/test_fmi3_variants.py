@@ -137,3 +137,24 @@ def test_the_parameter_table_of_the_fmi3_system_is_the_fmi2_twins(build_dir):
                     for k, v in row.items() if k != "description"}
         assert {n: strip(r) for n, r in fmi3.items()} == {n: strip(r) for n, r in fmi2.items()}, comp
     assert tables["fmi3.ssd"]["plant"]["leg.damping[2]"]["unit"] == "N.s/m"
+
+
+def test_a_discarded_fmi3_step_ends_the_run_legally_with_the_fmus_message(build_dir):
+    """A NaN on the unconnected input controller.reference[1]: fmi3DoStep returns fmi3Discard naming the input;
+    the master raises FMICallError with what was recorded, and ends the instance with fmi3Terminate."""
+    from cosim.errors import FMICallError
+
+    r = runnable_ssp(SSP_SOURCE / "fmi3.ssd", build_dir=build_dir)
+    sim = cosim.Simulation(r.path, ssd_name=r.ssd_name)
+    try:
+        sim.advance(5)
+        sim.set_value("controller.reference[1]", float("nan"))
+        with pytest.raises(FMICallError) as e:
+            sim.advance(5)
+        assert e.value.status == 2 and e.value.component == "controller"
+        assert "input reference[1] = nan is not finite" in str(e.value)
+        assert len(e.value.result["time"]) == 6
+    finally:
+        sim.close()
+    inst = next(i for i in sim._instances if i.name == "controller")
+    assert inst.lifecycle[-2:] == ["fmi3Terminate", "fmi3FreeInstance"] and inst.state == "freed"
