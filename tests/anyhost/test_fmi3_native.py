@@ -19,13 +19,13 @@ PAIRS = {"controller": ("LADRCNative3", "LADRCNative"), "plant": ("StewartPlatfo
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
+def fmus(fmu_dir):
+    """The FMI 3.0 native FMUs and their FMI 2.0 twins, built into the session's FMU folder."""
     from cosim.native import CompilerNotFound
     from cosim.native_fmus import build_native_fmu
 
-    out = tmp_path_factory.mktemp("fmi3_native")
     try:
-        return {k: (build_native_fmu(a, out), build_native_fmu(b, out)) for k, (a, b) in PAIRS.items()}
+        return {k: (build_native_fmu(a, fmu_dir), build_native_fmu(b, fmu_dir)) for k, (a, b) in PAIRS.items()}
     except CompilerNotFound as e:
         pytest.skip(str(e))
 

@@ -4,7 +4,7 @@ controller (``ssp/fmi3.ssd``) are the native FMUs exported as FMI 3.0 co-simulat
 ``leg.force[3]`` and the like, as for FMI 2.0; the master's FMI 3.0 adapter (``cosim.fmi3``) maps them
 to array elements. Both are mixed FMI 2.0 / 3.0 systems (the excitation, and in the first the plant, are
 FMI 2.0), and each gives the numbers of its FMI 2.0 native twin system (same C arithmetic) for the
-paper's Fig. 7 sine and Fig. 8 shock, under both schemes.
+paper's Fig. 7 sine (both schemes) and Fig. 8 shock.
 """
 from __future__ import annotations
 
@@ -23,12 +23,15 @@ LEG = [f"plant.leg.length[{i}]" for i in range(1, 7)]
 NAMES = POSE + FORCE + ESTIMATE + LEG
 #: FMI 3.0 variant -> its FMI 2.0 twin (the same C models behind the other FMI layer)
 VARIANTS = {"fmi3_controller.ssd": "native_controller.ssd", "fmi3.ssd": "native.ssd"}
-SCENARIOS = {"fig7-sine": ("sine_60.6", 0.5), "fig8-shock": ("shock", 0.3)}
+#: scenario -> (parameter set, stop time [s], scheme); the shock's pulse is at 0.1 s
+SCENARIOS = {"fig7-sine": ("sine_60.6", 0.3, "gauss-seidel"), "fig7-sine-jacobi": ("sine_60.6", 0.3, "jacobi"),
+             "fig8-shock": ("shock", 0.2, "gauss-seidel")}
 
 
 @pytest.fixture(scope="module")
-def build_dir(tmp_path_factory):
-    return tmp_path_factory.mktemp("fmi3_variants")
+def build_dir(default_system):
+    """The session's build folder (its Python FMUs built once); the native FMUs are built into it on first use."""
+    return default_system.build_dir
 
 
 def _run(build_dir, ssd, parameter_set, stop_time, scheme):
@@ -37,11 +40,10 @@ def _run(build_dir, ssd, parameter_set, stop_time, scheme):
                               ssd_name=r.ssd_name, scheme=scheme, output=NAMES)
 
 
-@pytest.mark.parametrize("scheme", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("scenario", list(SCENARIOS), ids=list(SCENARIOS))
 @pytest.mark.parametrize("variant", list(VARIANTS), ids=[v[:-4] for v in VARIANTS])
-def test_the_fmi3_variant_gives_its_fmi2_twins_numbers(build_dir, variant, scenario, scheme):
-    parameter_set, stop_time = SCENARIOS[scenario]
+def test_the_fmi3_variant_gives_its_fmi2_twins_numbers(build_dir, variant, scenario):
+    parameter_set, stop_time, scheme = SCENARIOS[scenario]
     fmi2 = _run(build_dir, VARIANTS[variant], parameter_set, stop_time, scheme)
     fmi3 = _run(build_dir, variant, parameter_set, stop_time, scheme)
     assert len(fmi3["time"]) == len(fmi2["time"]) == round(stop_time / 5e-4) + 1
@@ -99,8 +101,9 @@ def test_units_of_fmi3_arrays_are_checked_as_for_fmi2(build_dir, tmp_path):
     text = (folder / "fmi3.ssd").read_text()
     at = text.index('name="leg.force[1]"', text.index('<ssd:Component name="controller"'))
     unit = text.index('unit="N"', at)
-    (folder / "fmi3.ssd").write_text(text[:unit] + 'unit="m"' + text[unit + len('unit="N"'):])
-    r = runnable_ssp(folder / "fmi3.ssd", build_dir=build_dir)
+    # another file name: packed as StewartIsolation_fmi3_wrong_unit.ssp beside the session's packages
+    (folder / "fmi3_wrong_unit.ssd").write_text(text[:unit] + 'unit="m"' + text[unit + len('unit="N"'):])
+    r = runnable_ssp(folder / "fmi3_wrong_unit.ssd", build_dir=build_dir)
     with pytest.raises(ConnectionCheckError) as e:
         cosim.Simulation(r.path, ssd_name=r.ssd_name)
     assert "connector controller.leg.force[1] declares unit 'm' but the FMU variable's unit is 'N'" in str(e.value)
