@@ -235,12 +235,14 @@ def _address(p) -> int:
 class _Plan:
     """How one (value references, type) request of the master maps to FMI 3.0 calls."""
 
-    __slots__ = ("groups", "direct", "positions", "view")
+    __slots__ = ("groups", "direct", "view")
 
     def __init__(self):
-        self.groups = []  # [(function, vr3 array, nvr, buffer, buffer pointer, n values, shadow idx, request idx)]
+        #: per FMI 3.0 type: (function, vr3 array, nvr, buffer, its pointer, n values, FMI 3.0 type,
+        #: shadow index of each buffer element, request positions, their buffer positions)
+        self.groups = []
         self.direct = None  # (function, vr3 array, nvr, n values) when the caller's buffer can go straight through
-        self.view = None
+        self.view = None  # the caller's buffer as a numpy array
 
 
 class FMI3Instance(FMUInstance):
@@ -418,9 +420,9 @@ class FMI3Instance(FMUInstance):
                 pos[v.flat_start + e] = k
             req_k = [k for k, r in enumerate(refs) if self._var3[self._flat[r][0]].fmi3_type == t3]
             in_buf = np.array([pos[refs[k]] for k in req_k], dtype=np.intp)
-            plan.groups.append((self.fmi3[f"fmi3{op}{_TYPES[t3][2]}"], vr3, len(vs), buf,
-                                buf.ctypes.data_as(POINTER(np.ctypeslib.as_ctypes_type(buf.dtype))), len(buf), t3, shadow_idx,
-                                np.array(req_k, dtype=np.intp), in_buf))
+            ptr = buf.ctypes.data_as(POINTER(np.ctypeslib.as_ctypes_type(buf.dtype)))
+            plan.groups.append((self.fmi3[f"fmi3{op}{_TYPES[t3][2]}"], vr3, len(vs), buf, ptr, len(buf), t3,
+                                shadow_idx, np.array(req_k, dtype=np.intp), in_buf))
         self._plans[key] = plan
         return plan
 
