@@ -73,6 +73,8 @@ def test_the_master_sees_array_elements_as_fmi2_scalars(build_dir):
         sim.advance(20)
         inst = next(i for i in sim._instances if i.name == "controller")
         assert inst.native_pointers is False and inst.fmi_version == "3.0"
+        # the compiled kernel cannot call the adapter's Python functions: the Python loop stepped, saying why
+        assert sim.kernel_refusal == "component 'plant' has no native FMI functions to call"
         assert sim.get_value("plant.leg.damping[3]") == 7.25
         assert sim.get_value("plant.leg.damping[2]") == default != 7.25
         sim.set_value("controller.omega_c", 300.0)  # a tunable scalar in step mode
