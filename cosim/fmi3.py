@@ -9,8 +9,9 @@ co-simulation FMU is brought to it by two pieces:
   ``fmpy.read_model_description``) into an FMI 2.0-looking one: every array
   variable becomes one scalar per element, named as the project's FMI 2.0 FMUs name
   vector elements, 1-based and row-major (``leg.force`` of dimension 6 becomes
-  ``leg.force[1]`` .. ``leg.force[6]``, a 6 x 6 ``B`` becomes ``B[1,1]`` ..
-  ``B[6,6]``); the value references are flat element indices 0 .. n-1. Types map
+  ``leg.force[1]`` .. ``leg.force[6]``, a 3 x 3 ``payload.inertia`` becomes
+  ``payload.inertia[1,1]`` .. ``payload.inertia[3,3]``); the value references are
+  flat element indices 0 .. n-1. Types map
   Float64/Float32 to Real, Int8 .. Int32 and Enumeration to Integer, Boolean and
   String to themselves; causality, variability, initial, start values (per
   element), units (the FMU's ``UnitDefinitions`` and declared types) are kept.
@@ -23,9 +24,11 @@ co-simulation FMU is brought to it by two pieces:
   ``native_pointers = False`` tells a compiled stepping kernel that these are
   Python callables, not C function pointers (it must use the Python loop).
 
-Values that FMI 3.0 only sets per whole array are kept in a shadow copy (the last
-value set of every input and parameter element, from the start values on), so that
-setting one element sets its array with the others unchanged.
+FMI 3.0 sets an array whole, so the adapter keeps a shadow copy of what was set (every
+input and parameter element, from the start values on): setting one element sets its
+array with the others unchanged. The instance's ``lifecycle`` and the errors of its
+own calls name the FMI 3.0 functions; the master's stepping loops name the FMI 2.0
+call they made (``fmi2DoStep``), and the FMU's log line the FMI 3.0 one.
 
 Not supported, refused at set-up with a message naming the component and the
 variable: clocks and clocked variables, Binary, Int64/UInt32/UInt64 (they do not fit
@@ -38,10 +41,9 @@ from __future__ import annotations
 
 import ctypes
 import itertools
-import logging
 import pathlib
 from ctypes import POINTER, byref, c_bool, c_char_p, c_double, c_int, c_uint
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 from attrs import define, evolve, field
@@ -53,7 +55,6 @@ from .instance import _VALUE_FUNCTIONS, INSTANTIATED, STEP_FAILED, STEPPING, TER
 
 __all__ = ["FlatModelDescription", "FMI3Instance", "flat_model_description", "UnsupportedFMI3Error"]
 
-_log = logging.getLogger(__name__)
 
 
 class UnsupportedFMI3Error(CosimError):

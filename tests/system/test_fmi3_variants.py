@@ -75,6 +75,17 @@ def test_the_master_sees_array_elements_as_fmi2_scalars(build_dir):
         assert inst.native_pointers is False and inst.fmi_version == "3.0"
         # the compiled kernel cannot call the adapter's Python functions: the Python loop stepped, saying why
         assert sim.kernel_refusal == "component 'plant' has no native FMI functions to call"
+        # the adapter's own refusals: an unknown flat value reference, a variable of another type
+        from ctypes import c_double
+
+        from cosim.instance import vr_array
+
+        out = (c_double * 1)()
+        assert inst.functions["fmi2GetReal"](inst.component, vr_array([10**6]), 1, out) == 3
+        assert "fmi2GetReal (FMI 3.0 adapter): unknown value reference 1000000" in inst.log_lines()[-1]
+        active = inst.variables["active"].valueReference
+        assert inst.functions["fmi2GetReal"](inst.component, vr_array([active]), 1, out) == 3
+        assert f"value reference {active} is active, a Boolean, not a Real" in inst.log_lines()[-1]
         assert sim.get_value("plant.leg.damping[3]") == 7.25
         assert sim.get_value("plant.leg.damping[2]") == default != 7.25
         sim.set_value("controller.omega_c", 300.0)  # a tunable scalar in step mode
