@@ -174,3 +174,14 @@ def test_a_discarded_fmi3_step_ends_the_run_legally_with_the_fmus_message(build_
         sim.close()
     inst = next(i for i in sim._instances if i.name == "controller")
     assert inst.lifecycle[-2:] == ["fmi3Terminate", "fmi3FreeInstance"] and inst.state == "freed"
+
+
+def test_reset_reruns_an_fmi3_system_exactly(build_dir):
+    """Simulation.reset (fmi3Reset, the adapter's shadow back to the start values) and a second run: the same."""
+    r = runnable_ssp(SSP_SOURCE / "fmi3_controller.ssd", build_dir=build_dir)
+    with cosim.Simulation(r.path, ssd_name=r.ssd_name, start_values={"controller.omega_c": 300.0}) as sim:
+        first = sim.run(0.05)
+        sim.reset()
+        second = sim.run(0.05)
+    assert np.array_equal(first["controller.leg.force[3]"], second["controller.leg.force[3]"])
+    assert np.abs(first["controller.leg.force[3]"]).max() > 0
