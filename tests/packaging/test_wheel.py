@@ -239,7 +239,6 @@ def test_build_writes_into_the_working_folder(sides):
         _ok(side, "build")
         assert sorted(p.name for p in (side.cwd / "build" / "fmus").glob("*.fmu")) == \
             ["BaseExcitation.fmu", "BaseExcitationNative.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCNative3.fmu",
-            ["BaseExcitation.fmu", "BaseExcitationNative.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCNative3.fmu",
              "LADRCVendor.fmu", "StewartPlatform.fmu", "StewartPlatformNative.fmu", "StewartPlatformNative3.fmu",
              "StewartPlatformNativeME.fmu"]
         assert (side.cwd / "build" / "StewartIsolation.ssp").is_file()
