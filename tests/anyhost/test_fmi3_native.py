@@ -184,8 +184,8 @@ def test_the_master_refuses_model_exchange_only_fmus_naming_the_component(fmus, 
 
     md = _md_with(fmus["controller"][0], tmp_path, "")
     md.coSimulation = None
-    with pytest.raises(CosimError, match=r"component 'ctrl': x.fmu is FMI 3.0 \(no interface type\); this master "
-                                         r"runs FMI 2.0 and FMI 3.0 co-simulation FMUs"):
+    with pytest.raises(CosimError, match=r"component 'ctrl': x.fmu is FMI 3.0 \(no interface type, no "
+                                         r"co-simulation\); this master runs FMI 3.0 FMUs as co-simulation only"):
         master_view("ctrl", "x.fmu", md)
 
 
