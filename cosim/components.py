@@ -15,7 +15,7 @@ from __future__ import annotations
 from .errors import CosimError
 from .instance import FMUInstance
 
-__all__ = ["master_view", "create_instance"]
+__all__ = ["master_view", "create_instance", "refuse_out_of_process"]
 
 
 def master_view(component: str, source: str, md):
@@ -41,6 +41,20 @@ def master_view(component: str, source: str, md):
     return flat_model_description(component, md)
 
 
+def _fmi3_refusal(name: str) -> str:
+    return (f"component {name!r} is an FMI 3.0 FMU: it cannot run out of process (the proxy of cosim.proxy speaks "
+            "FMI 2.0); run it in the master's process (drop it from out_of_process)")
+
+
+def refuse_out_of_process(names, model_descriptions) -> None:
+    """Raise :class:`CosimError` if a component named to run out of process is an FMI 3.0 FMU."""
+    from .fmi3 import FlatModelDescription
+
+    for name in names:
+        if isinstance(model_descriptions.get(name), FlatModelDescription):
+            raise CosimError(_fmi3_refusal(name))
+
+
 def create_instance(name: str, md, unzipdir: str, log_capacity: int = 500,
                     out_of_process: bool = False) -> FMUInstance:
     """The instance object of a co-simulation component, for a description from :func:`master_view`."""
@@ -48,7 +62,6 @@ def create_instance(name: str, md, unzipdir: str, log_capacity: int = 500,
 
     if isinstance(md, FlatModelDescription):
         if out_of_process:
-            raise CosimError(f"component {name!r} is an FMI 3.0 FMU: it cannot run out of process (the proxy of "
-                             "cosim.proxy speaks FMI 2.0); run it in the master's process")
+            raise CosimError(_fmi3_refusal(name))
         return FMI3Instance(name, md, unzipdir, log_capacity)
     return FMUInstance(name, md, unzipdir, log_capacity, out_of_process=out_of_process)

@@ -103,7 +103,7 @@ from .coupling import (Endpoint, Link, close_matches, dataflow_order, resolve_co
                        unconnected_inputs, variable_unit)
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
-from .components import create_instance, master_view
+from .components import create_instance, master_view, refuse_out_of_process
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
 from .model_exchange import ModelExchangeInstance, component_settings
@@ -401,6 +401,7 @@ class Simulation:
             raise CosimError(f"component {both[0]!r} is asked to run out of process and as model exchange; the "
                              "proxy carries co-simulation FMUs only: drop it from out_of_process or run it as "
                              "co-simulation")
+        refuse_out_of_process(timeouts, self.model_descriptions)  # FMI 3.0 components: the proxy speaks FMI 2.0
         self.out_of_process = list(timeouts)
         self._instance_dirs = {}
         binaries = build_proxy() if timeouts else None

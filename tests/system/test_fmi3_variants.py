@@ -185,3 +185,11 @@ def test_reset_reruns_an_fmi3_system_exactly(build_dir):
         second = sim.run(0.05)
     assert np.array_equal(first["controller.leg.force[3]"], second["controller.leg.force[3]"])
     assert np.abs(first["controller.leg.force[3]"]).max() > 0
+
+
+def test_an_fmi3_component_is_not_run_out_of_process(build_dir):
+    from cosim.errors import CosimError
+
+    r = runnable_ssp(SSP_SOURCE / "fmi3.ssd", build_dir=build_dir)
+    with pytest.raises(CosimError, match=r"component 'controller' is an FMI 3.0 FMU: it cannot run out of process"):
+        cosim.Simulation(r.path, ssd_name=r.ssd_name, out_of_process=["controller"])
