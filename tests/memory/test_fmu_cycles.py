@@ -4,7 +4,7 @@ Each cycle is what a host that runs many short simulations does: ``FMU2Slave`` o
 one extracted folder (fmpy loads the binary), ``fmi2Instantiate``,
 ``fmi2SetupExperiment``, enter and exit initialization mode, one ``fmi2DoStep``,
 ``fmi2Terminate``, ``fmi2FreeInstance`` (fmpy then unloads the binary). The resident
-set size is read after cycle ``first`` and after the last cycle; a leak of a few
+set size is read after cycle ``first`` (:data:`WARM_UP`) and after the last cycle; a leak of a few
 kilobytes per cycle (an instance, a Python slave, a log queue, a ``sys.path`` entry)
 would show as megabytes over the cycles between them.
 
@@ -33,6 +33,13 @@ PYTHON_FMUS = ["StewartPlatform", "LADRC", "BaseExcitation"]
 NATIVE_FMUS = ["StewartPlatformNative", "LADRCNative"]
 #: allowed growth of the resident set between the two samples [MiB]
 BOUND_MIB = 2.0
+#: cycles before the first sample: the C heap settles within them. In a process that has loaded
+#: more (python-control, matplotlib: the test session after tests/unit) LADRC's RSS rose 2.3 MiB
+#: from cycle 100 to 200 and then not at all up to cycle 1500 (149.3, 151.6, then 151.7 MiB at
+#: every hundred), with no Python object more after cycle 100 and 2.3 MiB of it returned by
+#: malloc_trim: the allocator's arenas filling, not a leak; sampled from cycle 100 it failed
+#: the bound in that session (+4.0 MiB)
+WARM_UP = 200
 H = 5e-4
 
 
@@ -85,8 +92,13 @@ def cycles(md, folder, n: int, first: int):
         f.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
         f.terminate()
         f.freeInstance()
-        if i in (first, n):
+        if i % 20 == 0 or i in (first, n):
+            # a host that runs many simulations collects its garbage now and then; without it the
+            # reference cycles of 200 instances pile up between two samples and their high-water
+            # mark stays in the RSS (measured: +2.0 MiB for LADRC from cycle 200 to 400 in the
+            # test session, flat at 178.9 MiB from cycle 100 to 1500 with a collection every 100)
             gc.collect()
+        if i in (first, n):
             samples[i] = rss_mib()
     return samples[first], samples[n], (time.perf_counter() - t0) / n
 
@@ -103,13 +115,13 @@ def check(extracted, name, n, first):
 
 
 @pytest.mark.parametrize("name", ["LADRC", "BaseExcitation"] + NATIVE_FMUS)
-def test_300_cycles(extracted, name):
-    """The default suite's short run (about 5 s for the four): the plant's cycles are slow, see below."""
-    check(extracted, name, 300, 100)
+def test_400_cycles(extracted, name):
+    """The default suite's short run (about 7 s for the four): the plant's cycles are slow, see below."""
+    check(extracted, name, 400, WARM_UP)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", PYTHON_FMUS + NATIVE_FMUS)
 def test_1000_cycles(extracted, name):
     """1000 cycles of each FMU (54 to 85 s for the five, most of it the plant's)."""
-    check(extracted, name, 1000, 100)
+    check(extracted, name, 1000, WARM_UP)
