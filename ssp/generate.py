@@ -88,10 +88,16 @@ VARIANTS = {
                   "excitation": "BaseExcitationNative"},
                  "stewart-cosim native system with the plant and the controller as FMI 3.0 co-simulation FMUs "
                  "(StewartPlatformNative3, LADRCNative3; the excitation BaseExcitationNative stays FMI 2.0)"),
+    "me_fmi3.ssd": ({"plant": "StewartPlatformNativeME", "controller": "LADRCNative3",
+                     "excitation": "BaseExcitationNative"},
+                    "stewart-cosim native system of every kind at once: the plant as FMI 2.0 model exchange "
+                    "(StewartPlatformNativeME, integrated by the master: RK4, one substep), the controller as FMI 3.0 "
+                    "co-simulation (LADRCNative3), the excitation as FMI 2.0 co-simulation (BaseExcitationNative)"),
 }
 
 #: variant -> {component: the org.stewart-cosim ModelExchange annotation's settings} (cosim.model_exchange)
-MODEL_EXCHANGE = {"me_plant.ssd": {"plant": {"solver": "fixed-step", "substeps": "1"}}}
+MODEL_EXCHANGE = {"me_plant.ssd": {"plant": {"solver": "fixed-step", "substeps": "1"}},
+                  "me_fmi3.ssd": {"plant": {"solver": "fixed-step", "substeps": "1"}}}
 
 
 def model_exchange_annotation(settings):
