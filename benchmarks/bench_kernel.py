@@ -20,13 +20,14 @@ time) and the ratio to ecospy.
 The floor of the native system: the three FMUs' own ``fmi2DoStep`` and the
 ``fmi2SetReal``/``fmi2GetReal`` of the values the system connects, measured from C
 (``tests/hosts/fmi2_host.c``, mode ``time``, empty environment; mean per call), added
-up: what one macro step costs with no master at all.
+up (doStep: the median over the calls; set/get: the mean): what one macro step costs with
+no master at all.
 
 Results are checked: payload x after the last step of every variant of ours equals the
 Python loop's run of the same scheme bit for bit, and ecospy's agrees with our Jacobi
 run to the drift of its summed clock (see ``benchmarks/README.md``).
 
-``--reproduce`` also times ``stewart-cosim reproduce --points 9`` once with the kernel
+``--reproduce`` also times ``stewart-cosim reproduce`` (the full default report) once with the kernel
 and once with ``STEWART_COSIM_KERNEL=0`` (each in a fresh process and output folder).
 """
 from __future__ import annotations
@@ -119,8 +120,9 @@ def floor_from_c(built: N.Built, work: Path, calls: int) -> Dict[str, float]:
         if comp == "excitation":
             case.strings, case.reals = {"signal": "sine"}, {"amplitude": 1e-4, "frequency": 60.6}
         r = N.host_time(exe, case, folder, md, calls)
-        out[comp] = sum(r.get(k, 0.0) for k in ("us_per_doStep", "us_per_setReal", "us_per_getReal")
-                        if r.get(k, 0.0) == r.get(k, 0.0))
+        # doStep: the median (the mean carries the C host's outliers: page faults, preemption); set/get: means
+        out[comp] = sum(x for x in (r.get("us_median_doStep", 0.0), r.get("us_per_setReal", 0.0),
+                                    r.get("us_per_getReal", 0.0)) if x == x)
     out["sum"] = sum(out.values())
     return out
 
@@ -130,7 +132,7 @@ def time_reproduce(kernel: bool) -> float:
     env["STEWART_COSIM_KERNEL"] = "1" if kernel else "0"
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as out:
         w0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "cosim.cli", "reproduce", "--out", out, "--points", "9"],
+        proc = subprocess.run([sys.executable, "-m", "cosim.cli", "reproduce", "--out", out],
                               env=env, capture_output=True, text=True, cwd=str(ROOT))
         if proc.returncode != 0:
             raise RuntimeError(f"reproduce exited {proc.returncode}: {proc.stderr[-500:]}")
@@ -196,7 +198,7 @@ def main(argv=None) -> int:
         report(variants, floors, a)
         print(N.load_note(spent0, spent1))
     if a.reproduce:
-        print("\nstewart-cosim reproduce --points 9 (one run each, fresh process):")
+        print("\nstewart-cosim reproduce (one run each, fresh process):")
         for kernel in (True, False):
             try:
                 print(f"  {'with the kernel' if kernel else 'STEWART_COSIM_KERNEL=0'}: {time_reproduce(kernel):.1f} s")
