@@ -96,6 +96,39 @@ class ClusterError(CosimError):
 
 
 # --------------------------------------------------------------------------- connecting
+#: the loggers of distributed that log a lost scheduler connection with its traceback
+_NOISY_LOGGERS = ("distributed.client", "distributed.utils", "distributed.core", "distributed.comm",
+                  "distributed.batched")
+
+
+class _NoTraceback:
+    """A logging filter that keeps a record's message and drops its traceback."""
+
+    def filter(self, record) -> bool:
+        record.exc_info, record.exc_text, record.stack_info = None, None, None
+        return True
+
+
+def _quiet_tracebacks() -> Callable[[], None]:
+    """Unless distributed logs at INFO (``--verbose``), its records about a lost scheduler keep
+    their one line and lose their traceback: the run reports the loss itself, in one paragraph
+    naming the points. Returns the function that removes the filter."""
+    import logging
+
+    if logging.getLogger("distributed").getEffectiveLevel() <= logging.INFO:
+        return lambda: None
+    f = _NoTraceback()
+    loggers = [logging.getLogger(name) for name in _NOISY_LOGGERS]
+    for lg in loggers:
+        lg.addFilter(f)
+
+    def remove() -> None:
+        for lg in loggers:
+            lg.removeFilter(f)
+
+    return remove
+
+
 def connect(cluster) -> Tuple[Any, Callable[[], None]]:
     """A ``dask.distributed.Client`` for ``cluster`` and a function that closes what was opened here.
 
@@ -119,6 +152,7 @@ def connect(cluster) -> Tuple[Any, Callable[[], None]]:
     if isinstance(cluster, Client):
         return cluster, lambda: None
     if isinstance(cluster, str) and cluster != "local":
+        quiet = _quiet_tracebacks()
         try:
             client = Client(cluster, timeout=CONNECT_TIMEOUT)
         except Exception as e:  # OSError (refused, timed out), ValueError (scheme), garbage from a non-Dask port
@@ -126,9 +160,17 @@ def connect(cluster) -> Tuple[Any, Callable[[], None]]:
                 reason = f"{type(e).__name__}: {str(e).strip()}"
             else:
                 reason = f"the port did not answer as a Dask scheduler does: {type(e).__name__}"
+            quiet()
             raise ClusterError(f"cannot reach the Dask scheduler at {cluster} ({reason}); {_how_to_start(cluster)}",
                                address=cluster) from None
-        return client, client.close
+
+        def close_remote() -> None:
+            try:
+                client.close()
+            finally:
+                quiet()
+
+        return client, close_remote
     n = (os.cpu_count() or 1) if cluster == "local" else int(cluster)
     # one BLAS thread per worker: the workers are the parallelism (OpenBLAS threads inside
     # the FMUs only add CPU time); the spawned workers read this at their numpy import
