@@ -346,21 +346,25 @@ class ModelExchangeInstance(FMUInstance):
             raise FMICallError(self.name, "fmi2Instantiate", 3, None, self.log_lines())
         self.component = ctypes.c_void_p(handle)
         self._fmu.component = handle
+        self._install(raw)
+        self.lifecycle.append("fmi2Instantiate")
+        self.state = INSTANTIATED
+
+    def _install(self, raw: Dict[str, Any]) -> None:
+        """``raw``: the FMU's functions with FMI 2.0 names and signatures; ``functions``: what the master calls."""
         self._raw = raw
         self.functions = dict(raw)
         self.functions.update({
             "fmi2DoStep": self._do_step,
             "fmi2SetReal": self._set_real,
-            "fmi2SetInteger": self._setter("fmi2SetInteger"),
-            "fmi2SetBoolean": self._setter("fmi2SetBoolean"),
+            "fmi2SetInteger": self._discrete_setter("fmi2SetInteger"),
+            "fmi2SetBoolean": self._discrete_setter("fmi2SetBoolean"),
             "fmi2GetReal": raw["fmi2GetReal"],
             "fmi2GetInteger": raw["fmi2GetInteger"],
             "fmi2GetBoolean": raw["fmi2GetBoolean"],
             "fmi2ExitInitializationMode": self._exit_initialization,
             "fmi2Reset": self._reset,
         })
-        self.lifecycle.append("fmi2Instantiate")
-        self.state = INSTANTIATED
 
     def setup_experiment(self, start_time: float, stop_time: Optional[float] = None) -> None:
         """``fmi2SetupExperiment``; the adapter's time starts there."""
@@ -403,7 +407,7 @@ class ModelExchangeInstance(FMUInstance):
             self._inputs_set = True
         return s
 
-    def _setter(self, function: str):
+    def _discrete_setter(self, function: str):
         raw = self._raw[function]
 
         def set_discrete(component, vr, n, values) -> int:
@@ -472,12 +476,8 @@ class ModelExchangeInstance(FMUInstance):
     # ------------------------------------------------------------------ events
     def _event_iteration(self, t: float, kind: str) -> None:
         """In event mode at time t: iterate fmi2NewDiscreteStates, then continuous-time mode."""
-        from fmpy.fmi2 import fmi2EventInfo
-
-        info = fmi2EventInfo()
         for _ in range(self.settings.max_event_iterations):
-            info.newDiscreteStatesNeeded = 0
-            self._call_raw("fmi2NewDiscreteStates", byref(info))
+            info = self._new_discrete_states()
             if info.terminateSimulation:
                 self._refuse("fmi2NewDiscreteStates",
                              f"the FMU asked to terminate the simulation (terminateSimulation) at the {kind} event "
@@ -499,6 +499,22 @@ class ModelExchangeInstance(FMUInstance):
         if info.valuesOfContinuousStatesChanged or info.nominalsOfContinuousStatesChanged:
             self._solver_stale = True  # CVODE restarts, with the new nominals
         self.events.append((t, kind))
+
+    def _new_discrete_states(self):
+        """One ``fmi2NewDiscreteStates``: its event info (newDiscreteStatesNeeded, terminateSimulation,
+        valuesOfContinuousStatesChanged, nominalsOfContinuousStatesChanged, nextEventTimeDefined,
+        nextEventTime)."""
+        from fmpy.fmi2 import fmi2EventInfo
+
+        info = fmi2EventInfo()
+        self._call_raw("fmi2NewDiscreteStates", byref(info))
+        return info
+
+    def _completed_integrator_step(self):
+        """``fmi2CompletedIntegratorStep``: (enterEventMode, terminateSimulation)."""
+        enter, terminate = ctypes.c_int(0), ctypes.c_int(0)
+        self._call_raw("fmi2CompletedIntegratorStep", 1, byref(enter), byref(terminate))
+        return bool(enter.value), bool(terminate.value)
 
     def _handle_event(self, t: float, x: np.ndarray, kind: str, events_in_step: int) -> np.ndarray:
         if events_in_step >= self.settings.max_events:
@@ -600,14 +616,13 @@ class ModelExchangeInstance(FMUInstance):
                 x, t_cur = x_new, t_target
                 self._z[:] = z_new
                 if self._step_events:
-                    enter, terminate = ctypes.c_int(0), ctypes.c_int(0)
-                    self._call_raw("fmi2CompletedIntegratorStep", 1, byref(enter), byref(terminate))
-                    if terminate.value:
+                    enter, terminate = self._completed_integrator_step()
+                    if terminate:
                         self._refuse("fmi2CompletedIntegratorStep",
                                      f"the FMU asked to terminate the simulation (terminateSimulation) at t = "
                                      f"{t_cur!r} s; not supported: the results up to the last communication point "
                                      "are kept")
-                    if enter.value:
+                    if enter:
                         x = self._handle_event(t_cur, x, "step", events)
                         events += 1
                         self._z[:] = self._at(t_cur, x)
@@ -710,12 +725,11 @@ class ModelExchangeInstance(FMUInstance):
             self._set_states(x)
             handled = False
             if self._step_events:
-                enter, terminate = ctypes.c_int(0), ctypes.c_int(0)
-                self._call_raw("fmi2CompletedIntegratorStep", 1, byref(enter), byref(terminate))
-                if terminate.value:
+                enter, terminate = self._completed_integrator_step()
+                if terminate:
                     self._refuse("fmi2CompletedIntegratorStep", f"the FMU asked to terminate the simulation "
                                  f"(terminateSimulation) at t = {t_cur!r} s; not supported")
-                if enter.value:
+                if enter:
                     x = self._handle_event(t_cur, x, "step", events)
                     events, handled = events + 1, True
             if root:
