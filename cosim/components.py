@@ -1,21 +1,23 @@
-"""Which adapter runs a co-simulation component: FMI 2.0 as it is, FMI 3.0 through :mod:`cosim.fmi3`.
+"""Which adapter runs a component: FMI 2.0 as it is, FMI 3.0 through :mod:`cosim.fmi3`.
 
 The master reads every FMU's model description with ``fmpy.read_model_description``
 and hands it to :func:`master_view`, which returns what the master works with: an FMI
 3.0 co-simulation description becomes its FMI 2.0 view
 (:func:`cosim.fmi3.flat_model_description`), anything else is returned as it is for the
-master's own check (FMI 2.0 co-simulation and model exchange). :func:`create_instance`
-makes the instance object of a co-simulation component for that view:
+master's own check (FMI 2.0 co-simulation and model exchange); an FMI 3.0
+model-exchange description gets the same view. :func:`create_instance` makes the
+instance object of a co-simulation component for that view:
 :class:`cosim.instance.FMUInstance` for FMI 2.0, :class:`cosim.fmi3.FMI3Instance` for
-FMI 3.0. (FMI 2.0 model-exchange components are the master's
-:class:`cosim.model_exchange.ModelExchangeInstance`.)
+FMI 3.0; :func:`create_model_exchange_instance` that of a model-exchange component:
+:class:`cosim.model_exchange.ModelExchangeInstance` for FMI 2.0,
+:class:`cosim.model_exchange3.FMI3ModelExchangeInstance` for FMI 3.0.
 """
 from __future__ import annotations
 
 from .errors import CosimError
 from .instance import FMUInstance
 
-__all__ = ["master_view", "create_instance", "refuse_out_of_process"]
+__all__ = ["master_view", "create_instance", "create_model_exchange_instance", "refuse_out_of_process"]
 
 
 def master_view(component: str, source: str, md):
@@ -24,18 +26,17 @@ def master_view(component: str, source: str, md):
     Raises
     ------
     CosimError
-        For an FMI 3.0 FMU without co-simulation, or one using what the adapter cannot
-        run (:class:`cosim.fmi3.UnsupportedFMI3Error`), naming the component.
+        For an FMI 3.0 FMU with neither co-simulation nor model exchange, or one using
+        what the adapter cannot run (:class:`cosim.fmi3.UnsupportedFMI3Error`), naming the component.
     """
     version = md.fmiVersion or "?"
     if not version.startswith("3."):
         return md
-    if md.coSimulation is None:
-        kinds = [k for k, i in (("model exchange", md.modelExchange),
-                                ("scheduled execution", getattr(md, "scheduledExecution", None))) if i is not None]
+    if md.coSimulation is None and md.modelExchange is None:
+        kinds = [k for k, i in (("scheduled execution", getattr(md, "scheduledExecution", None)),) if i is not None]
         raise CosimError(f"component {component!r}: {source} is FMI {version} "
-                         f"({' and '.join(kinds) or 'no interface type'}, no co-simulation); this master runs FMI 3.0 "
-                         "FMUs as co-simulation only")
+                         f"({' and '.join(kinds) or 'no interface type'}, neither co-simulation nor model exchange); "
+                         "this master runs FMI 3.0 FMUs as co-simulation or model exchange only")
     from .fmi3 import flat_model_description
 
     return flat_model_description(component, md)
@@ -65,3 +66,16 @@ def create_instance(name: str, md, unzipdir: str, log_capacity: int = 500,
             raise CosimError(_fmi3_refusal(name))
         return FMI3Instance(name, md, unzipdir, log_capacity)
     return FMUInstance(name, md, unzipdir, log_capacity, out_of_process=out_of_process)
+
+
+def create_model_exchange_instance(name: str, md, unzipdir: str, log_capacity: int, settings):
+    """The instance object of a model-exchange component (the master integrates it), for a description from
+    :func:`master_view` and its :class:`~cosim.model_exchange.ModelExchangeSettings`."""
+    from .fmi3 import FlatModelDescription
+    from .model_exchange import ModelExchangeInstance
+
+    if isinstance(md, FlatModelDescription):
+        from .model_exchange3 import FMI3ModelExchangeInstance
+
+        return FMI3ModelExchangeInstance(name, md, unzipdir, log_capacity, settings)
+    return ModelExchangeInstance(name, md, unzipdir, log_capacity, settings)

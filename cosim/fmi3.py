@@ -48,7 +48,7 @@ from typing import Any, Dict, List, Optional, Tuple
 import numpy as np
 from attrs import define, evolve, field
 
-from fmpy.model_description import ModelDescription, ModelVariable
+from fmpy.model_description import ModelDescription, ModelVariable, Unknown
 
 from .errors import CosimError, FMICallError
 from .instance import _VALUE_FUNCTIONS, INSTANTIATED, STEP_FAILED, STEPPING, TERMINATED, FMUInstance
@@ -148,11 +148,10 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
     UnsupportedFMI3Error
         Naming the component and the variable, for a feature the adapter cannot run.
     """
-    if md.coSimulation is None:
-        raise UnsupportedFMI3Error(f"component {component!r}: the FMI {md.fmiVersion} FMU {md.modelName!r} has no "
-                                   "co-simulation interface; this master runs FMI 3.0 co-simulation FMUs")
-    if md.scheduledExecution is not None and md.coSimulation is None:  # pragma: no cover - caught above
-        raise UnsupportedFMI3Error(f"component {component!r}: scheduled execution is not supported")
+    if md.coSimulation is None and md.modelExchange is None:
+        raise UnsupportedFMI3Error(f"component {component!r}: the FMI {md.fmiVersion} FMU {md.modelName!r} has "
+                                   "neither a co-simulation nor a model-exchange interface (scheduled execution is "
+                                   "not supported); this master runs FMI 3.0 co-simulation and model-exchange FMUs")
     dimension_vrs = {d.valueReference for v in md.modelVariables for d in v.dimensions if d.valueReference is not None}
     variables: List[ModelVariable] = []
     var3s: List[_Var3] = []
@@ -218,11 +217,21 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
         for e, name in enumerate(_element_names(a.name, base.shape)):
             src = variables[base.flat_start + e]
             variables.append(evolve(src, name=name, description=a.description or src.description))
+    derivatives = []  # model exchange: one per state element, in the FMU's order
+    for u in md.derivatives:
+        i = by_vr.get(u.variable.valueReference)
+        if i is None:
+            raise UnsupportedFMI3Error(f"component {component!r}: the continuous state derivative "
+                                       f"{u.variable.name!r} is not a variable the master maps")
+        base = var3s[i]
+        derivatives += [Unknown(variable=variables[base.flat_start + e]) for e in range(base.count)]
     flat_md = FlatModelDescription(
         fmiVersion="2.0", modelName=md.modelName, instantiationToken=md.instantiationToken,
         description=md.description, author=md.author, version=md.version, generationTool=md.generationTool,
         generationDateAndTime=md.generationDateAndTime, variableNamingConvention="structured",
         logCategories=md.logCategories, defaultExperiment=md.defaultExperiment, coSimulation=md.coSimulation,
+        modelExchange=md.modelExchange, derivatives=derivatives,
+        numberOfEventIndicators=int(md.numberOfEventIndicators or 0),
         unitDefinitions=md.unitDefinitions, typeDefinitions=md.typeDefinitions, modelVariables=variables,
         fmi3=md, fmi3_variables=var3s, flat=flat)
     return flat_md
@@ -300,7 +309,7 @@ class FMI3Instance(FMUInstance):
     def _log_message(self, env, status, category, message) -> None:
         self._on_log(None, status, category, message)
 
-    def _refuse(self, function: str, text: str) -> int:
+    def _refuse_request(self, function: str, text: str) -> int:
         self._on_log(None, 3, b"cosim", f"{function} (FMI 3.0 adapter): {text}".encode())
         return 3
 
@@ -391,11 +400,12 @@ class FMI3Instance(FMUInstance):
         touched: Dict[int, None] = {}
         for r in refs:
             if r >= len(self._flat):
-                return self._refuse(fn, f"unknown value reference {r} (this FMU has 0 .. {len(self._flat) - 1})")
+                return self._refuse_request(fn, f"unknown value reference {r} (this FMU has 0 .. "
+                                                f"{len(self._flat) - 1})")
             i, _ = self._flat[r]
             if self._var3[i].fmi2_type != t:
                 v = self.model_description.modelVariables[r]
-                return self._refuse(fn, f"value reference {r} is {v.name}, a {v.type}, not a {t}")
+                return self._refuse_request(fn, f"value reference {r} is {v.name}, a {v.type}, not a {t}")
             touched[i] = None
         plan = _Plan()
         plan.view = np.ctypeslib.as_array((_FMI2_CTYPE[t] * max(n, 1)).from_address(_address(values)))[:n] \
@@ -501,7 +511,7 @@ class FMI3Instance(FMUInstance):
             refs = list(vr[:n])
             for r in refs:
                 if r >= len(self._flat) or self._var3[self._flat[r][0]].fmi2_type != "String":
-                    return self._refuse(fn, f"value reference {r} is not a String of this FMU")
+                    return self._refuse_request(fn, f"value reference {r} is not a String of this FMU")
             vr3 = (c_uint * n)(*[self._var3[self._flat[r][0]].variable.valueReference for r in refs])
             return self.fmi3[f"fmi3{op}String"](inst, vr3, n, ctypes.cast(values, POINTER(c_char_p)), n)
 

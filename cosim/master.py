@@ -81,7 +81,9 @@ co-simulation. Such a component is a
 integrates (RK4 substeps by default, or CVODE) with the inputs held as set at t_k and
 time, state, step and input events handled as FMI 2.0 says; its
 ``native_pointers = False`` tells a compiled loop that its functions are Python. The
-stepping loops above are the same for both kinds.
+stepping loops above are the same for both kinds. FMI 3.0 model-exchange components are
+a :class:`~cosim.model_exchange3.FMI3ModelExchangeInstance`: the same integration and
+events over FMI 3.0's functions, the variables mapped as for FMI 3.0 co-simulation.
 """
 from __future__ import annotations
 
@@ -103,10 +105,10 @@ from .coupling import (Endpoint, Link, close_matches, dataflow_order, resolve_co
                        unconnected_inputs, variable_unit)
 from .errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                      UnknownVariableError)
-from .components import create_instance, master_view, refuse_out_of_process
+from .components import create_instance, create_model_exchange_instance, master_view, refuse_out_of_process
 from .instance import FATAL, STEPPING, FMUInstance, double_pointer, install_log_dispatcher, int_pointer, \
     vr_array
-from .model_exchange import ModelExchangeInstance, component_settings
+from .model_exchange import component_settings
 from .parameters import (assignments_from_mapping, assignments_from_sets, convert_value, resolve_values,
                          start_value_problems)
 from .recording import BusLayout, MemoryRecorder, Observer
@@ -349,8 +351,7 @@ class Simulation:
                 raise CosimError(f"component {comp.name!r}: {comp.source} is FMI {md.fmiVersion} "
                                  f"{'with' if md.coSimulation is not None else 'without'} co-simulation and "
                                  f"{'with' if md.modelExchange is not None else 'without'} model exchange; "
-                                 "this master runs FMI 2.0 co-simulation and model-exchange FMUs, and FMI 3.0 "
-                                 "co-simulation FMUs")
+                                 "this master runs FMI 2.0 and FMI 3.0 co-simulation and model-exchange FMUs")
             bad_starts = start_value_problems(md)
             if bad_starts:
                 raise CosimError(f"component {comp.name!r}: the model description of {comp.source} is invalid: "
@@ -701,9 +702,9 @@ class Simulation:
                                                    self._instance_dirs.get(c.name, self._unzipdirs[c.source]),
                                                    self._log_capacity, out_of_process=c.name in self._instance_dirs)
                                    if c.name not in self.model_exchange else
-                                   ModelExchangeInstance(c.name, self.model_descriptions[c.name],
-                                                         self._unzipdirs[c.source], self._log_capacity,
-                                                         self.model_exchange[c.name])
+                                   create_model_exchange_instance(c.name, self.model_descriptions[c.name],
+                                                                  self._unzipdirs[c.source], self._log_capacity,
+                                                                  self.model_exchange[c.name])
                                    for c in self.structure.system.components]
                 self._build_layout()
                 for inst in self._instances:

@@ -178,14 +178,15 @@ def test_a_structural_parameter_that_fixes_a_dimension_is_accepted(fmus, tmp_pat
     assert [v.valueReference for v in flat.modelVariables] == list(range(len(flat.modelVariables)))
 
 
-def test_the_master_refuses_model_exchange_only_fmus_naming_the_component(fmus, tmp_path):
+def test_the_master_refuses_an_fmu_without_co_simulation_or_model_exchange_naming_the_component(fmus, tmp_path):
     from cosim.components import master_view
     from cosim.errors import CosimError
 
     md = _md_with(fmus["controller"][0], tmp_path, "")
-    md.coSimulation = None
-    with pytest.raises(CosimError, match=r"component 'ctrl': x.fmu is FMI 3.0 \(no interface type, no "
-                                         r"co-simulation\); this master runs FMI 3.0 FMUs as co-simulation only"):
+    md.coSimulation = None  # (FMI 3.0 model exchange: tests/master/test_model_exchange_fmi3.py)
+    with pytest.raises(CosimError, match=r"component 'ctrl': x.fmu is FMI 3.0 \(no interface type, neither "
+                                         r"co-simulation nor model exchange\); this master runs FMI 3.0 FMUs as "
+                                         r"co-simulation or model exchange only"):
         master_view("ctrl", "x.fmu", md)
 
 
