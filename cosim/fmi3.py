@@ -36,6 +36,9 @@ an FMI 2.0 Integer), String arrays, and structural parameters other than those t
 only fix an array's dimension (those keep their start value and are not exposed).
 FMUs that need event mode are run without it (``eventModeUsed = false``); an FMU that
 asks to terminate in ``fmi3DoStep`` ends the run with fmi2Discard and a log line.
+
+An FMI 3.0 model-exchange FMU gets the same view (its ``derivatives`` one flat element
+per continuous state) and runs as :class:`cosim.model_exchange3.FMI3ModelExchangeInstance`.
 """
 from __future__ import annotations
 

@@ -1,5 +1,8 @@
 """FMI 2.0 model-exchange components: the master integrates them over each communication step.
 
+(FMI 3.0 model-exchange components: :mod:`cosim.model_exchange3`, the same integration
+and events over FMI 3.0's functions.)
+
 :class:`ModelExchangeInstance` is an adapter that gives an FMI 2.0 model-exchange FMU the
 interface of a co-simulation :class:`~cosim.instance.FMUInstance`: the same lifecycle
 methods, states and error handling, and a ``functions`` dict whose ``fmi2SetReal``,
