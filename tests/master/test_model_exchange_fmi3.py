@@ -121,3 +121,23 @@ def test_fmpy_simulates_the_fmu(balls):
     res = simulate_fmu(str(balls["fmi3"]), stop_time=2.0, output_interval=STEP, output=["h", "bounces"])
     assert res["bounces"][-1] == len(bounces)
     assert np.max(np.abs(res["h"] - [height(t) for t in res["time"]])) < 1e-3
+
+
+def test_reset_runs_the_same_again(make_ssp, balls):
+    with cosim.Simulation(make_ssp({"ball": balls["fmi3"]}, step_size=STEP), stop_time=1.0,
+                          model_exchange={"ball": {"substeps": 2}}) as sim:
+        first = sim.run().copy()
+        events = list(sim._instances[0].events)
+        sim.reset()
+        second = sim.run()
+        assert sim._instances[0].events == events and len(events) >= 4
+        assert "fmi3Reset" in sim._instances[0].lifecycle
+    np.testing.assert_array_equal(first["ball.h"], second["ball.h"])
+
+
+def test_the_adapters_messages_name_the_fmi3_functions():
+    from cosim.model_exchange3 import _fmi3_names
+
+    assert _fmi3_names("fmi2GetDerivatives returned fmi2Discard at t = 0.5 s; fmi2GetDerivativesX") == \
+        "fmi3GetContinuousStateDerivatives returned fmi3Discard at t = 0.5 s; fmi2GetDerivativesX"
+    assert _fmi3_names("fmi2NewDiscreteStates, fmi2DoStep") == "fmi3UpdateDiscreteStates, fmi2DoStep"
