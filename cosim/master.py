@@ -291,6 +291,7 @@ class Simulation:
         self._log_capacity = log_capacity
         self._kernel_option = kernel
         self._plan = None
+        self._kernel_decided = False
         #: why the stepping loop is the Python one (None while the compiled kernel is used or not yet decided)
         self.kernel_refusal: Optional[str] = None
         t0, h = _decimal_fraction(self.start_time), _decimal_fraction(self.step_size)
@@ -710,7 +711,7 @@ class Simulation:
                 for inst in self._instances:
                     inst.instantiate()
                 self._build_ports()
-                self._plan = None
+                self._plan, self._kernel_decided = None, False
                 for o in self._observers:
                     o.attach(self._layout)
             else:
@@ -854,8 +855,11 @@ class Simulation:
 
     # ------------------------------------------------------------------ the compiled kernel
     def _kernel_plan(self):
-        """The compiled kernel's plan, built on first use, or None: the Python loop steps."""
-        if self._plan is not None:
+        """The compiled kernel's plan, built on first use, or None: the Python loop steps.
+
+        Decided once per instantiation (not on every :meth:`advance`: a caller stepping one
+        step at a time pays for it once)."""
+        if self._plan is not None or self._kernel_decided:
             return self._plan
         from . import kernel as sk
 
@@ -879,9 +883,9 @@ class Simulation:
         if reason is not None:
             if self._kernel_option is True:
                 raise CosimError(f"Simulation(kernel=True), but the compiled stepping kernel cannot be used: {reason}")
-            if reason != self.kernel_refusal:
-                _log.info("stepping in Python: %s", reason)
+            _log.info("stepping in Python: %s", reason)
             self.kernel_refusal = reason
+            self._kernel_decided = True
             return None
         self.kernel_refusal = None
         self._plan = self._build_plan(sk)
