@@ -83,6 +83,13 @@ def fmi_headers(version: str = "2") -> Path:
     return d
 
 
+#: floating-point flags of everything compiled here: no contraction of a * b + c into a fused
+#: multiply-add (a ``$CC`` with ``-march=native`` would otherwise fuse where the CPU has FMA,
+#: and the same source would give other doubles on another machine); IEEE semantics otherwise
+#: (no ``-ffast-math``), so sums run in the order the loops are written
+FP_FLAGS = ("-ffp-contract=off",)
+
+
 def _shared_flags() -> List[str]:
     if sys.platform == "darwin":
         return ["-dynamiclib"]
@@ -116,7 +123,7 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
     Path
         The library (its name changes with any change of source, flag or compiler).
     """
-    flags = ["-O2", "-std=c99", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags(),
+    flags = ["-O2", "-std=c99", *FP_FLAGS, "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags(),
              *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
     ext = ".dylib" if sys.platform == "darwin" else ".so"
     return _compile(sources, out_dir, stem, ext, flags, include_dirs, libraries, compiler)
@@ -134,7 +141,8 @@ def compile_executable(sources: Sequence[Path], out_dir: Path | str, stem: str, 
     Path
         The executable (its name changes with any change of source, flag or compiler).
     """
-    flags = ["-O2", "-std=c99", "-Wall", "-Wextra", *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
+    flags = ["-O2", "-std=c99", *FP_FLAGS, "-Wall", "-Wextra",
+             *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
     return _compile(sources, out_dir, stem, "", flags, include_dirs, libraries, compiler)
 
 

@@ -11,8 +11,11 @@
  * around the generated functions. Compile plant_core.c with stewart_plant_gen.c,
  * with the folder of the generated headers on the include path, and link libm.
  *
- * Every function is reentrant (no global state, no allocation): work arrays live on
- * the stack. All arrays are double, C order.
+ * Every function is reentrant (no global state): work arrays live on the stack, but
+ * for plant_core_discretize's (about 220 kB, from malloc). All arrays are double,
+ * C order. Nothing here calls BLAS or depends on the CPU's vector units: the sums run
+ * in the order the loops are written (compile without -ffast-math; the build adds
+ * -ffp-contract=off), so a library gives the same doubles in every host and process.
  *
  * Vectors (fmus/INTERFACE.md, fmus/plant/README.md):
  *   X[12]       payload state: pose displacement from home [m, rad] (Cardan angles),
@@ -44,15 +47,24 @@ extern "C" {
 #define PLANT_CORE_N_INPUT 42
 #define PLANT_CORE_N_OUTPUT 30
 #define PLANT_CORE_N_PARAMS 81
+/* the continuous linear model's inputs (stewart_model.linearize): leg forces, wrench,
+ * base pose, velocity and acceleration; the discrete plant's are the 42 of u above */
+#define PLANT_CORE_N_LIN_INPUT 30
+/* the discrete linear plant [x'; y'] = W [x; u; 1]: 42 rows, 55 columns */
+#define PLANT_CORE_W_ROWS (PLANT_CORE_N_STATE + PLANT_CORE_N_OUTPUT)
+#define PLANT_CORE_W_COLS (PLANT_CORE_N_STATE + PLANT_CORE_N_INPUT + 1)
 /* version of this interface; bumped whenever a signature or a layout changes */
-#define PLANT_CORE_ABI 1
+#define PLANT_CORE_ABI 2
 
 typedef enum {
     PLANT_CORE_OK = 0,
     PLANT_CORE_DIVERGED = 1,     /* the new state is not finite, or the payload moved beyond
                                     sqrt(limit2) from home: X and y are left unchanged */
     PLANT_CORE_BAD_ARGUMENT = 2, /* substeps < 1, or h not finite */
-    PLANT_CORE_EVAL_FAILED = 3   /* a generated function reported failure */
+    PLANT_CORE_EVAL_FAILED = 3,  /* a generated function reported failure */
+    PLANT_CORE_NO_EQUILIBRIUM = 4, /* Newton's method found no static equilibrium */
+    PLANT_CORE_SINGULAR = 5,     /* a matrix to be solved with is singular, or not finite */
+    PLANT_CORE_NO_MEMORY = 6     /* malloc failed */
 } PlantCoreStatus;
 
 /* PLANT_CORE_ABI of the compiled library. */
@@ -94,6 +106,57 @@ PLANT_CORE_API int plant_core_home_mass_hp(const double params[81], double M[36]
 /* State from the initial pose [m, rad] and pose rate [m/s, rad/s] (the FMU's
  * initial.pose, initial.velocity): X = [pose, rate[0:3], E(theta) rate[3:6]]. */
 PLANT_CORE_API void plant_core_initial_state(const double pose[6], const double rate[6], double X[12]);
+
+/* The controller's decoupling matrix B = M^-1 H_p at home (stewart_ladrc.decoupling),
+ * 6x6 row-major, by Gaussian elimination with partial pivoting. PLANT_CORE_SINGULAR
+ * when M is singular or not finite. */
+PLANT_CORE_API int plant_core_home_decoupling(const double params[81], double B[36]);
+
+/* ------------------------------------------------------------------ the linear mode
+ * The plant linearised about its static equilibrium and discretised exactly over the
+ * communication step (stewart_model.linearize: equilibrium, linearize,
+ * DiscreteLinearPlant), here without BLAS or LAPACK: Jacobians by forward-mode
+ * automatic differentiation of the generated dynamics (numpy: the complex step),
+ * Gaussian elimination with partial pivoting, and the matrix exponential by Pade
+ * approximation of degree 13 with scaling and squaring (Higham 2005; scipy picks the
+ * degree and the scaling by norm estimates, Al-Mohy & Higham 2009). The results agree
+ * with numpy's to rounding, and are the same doubles in every process. */
+
+/* Static equilibrium with the base at home and at rest, no force (equilibrium()):
+ * Newton's method on the six twist rates from X = 0, stopped when the largest is
+ * below 1e-13 (times the largest gravity component, if above 1) or the update has
+ * reached 1e-15; at most 50 iterations. X[6:12] (the twist) is 0. On
+ * PLANT_CORE_NO_EQUILIBRIUM the last residual is in *residual (may be NULL). */
+PLANT_CORE_API int plant_core_equilibrium(const double params[81], double X[12], double *residual);
+
+/* x_dot = f0 + A dx + B du, y = y0 + C dx + D du about (X0, u0) (linearize()): A 12x12,
+ * B 12x30, C 30x12, D 30x30, row-major; u0 in the continuous model's input order. */
+PLANT_CORE_API int plant_core_linearize(const double X0[12], const double u0[30], const double params[81],
+                                        double A[144], double B[360], double C[360], double D[900], double f0[12],
+                                        double y0[30]);
+
+/* W (42x55, row-major) of DiscreteLinearPlant(lin, h): forces and wrench held over the
+ * step, the base moving as the Taylor polynomial of pose .. snap, the affine term f0;
+ * [x_{k+1} - x0; y_{k+1}] = W [x_k - x0; u_k; 1] with u the 42 inputs. Allocates its
+ * work arrays (PLANT_CORE_NO_MEMORY); PLANT_CORE_SINGULAR if the exponential cannot be
+ * formed (h or the model not finite). */
+PLANT_CORE_API int plant_core_discretize(const double A[144], const double B[360], const double C[360],
+                                         const double D[900], const double f0[12], const double y0[30], double h,
+                                         double W[2310]);
+
+/* The matrix exponential of the n x n row-major matrix M into E (Pade 13, scaling and
+ * squaring). PLANT_CORE_SINGULAR for a non-finite M; PLANT_CORE_NO_MEMORY. */
+PLANT_CORE_API int plant_core_expm(int n, const double *M, double *E);
+
+/* One step of the linear mode (StewartPlatform.step): r = W xin, r = [x_{k+1}; y]
+ * (42), xin = [x_k; u; 1] (55). If the new position's squared norm is not below limit2
+ * (or not a number), returns PLANT_CORE_DIVERGED and changes nothing; else writes r and
+ * copies x_{k+1} into xin[0:12]. */
+PLANT_CORE_API int plant_core_linear_step(const double W[2310], double xin[55], double r[42], double limit2);
+
+/* The linear model's outputs y = (y0 + C dx) + D u (the plant's initial outputs). */
+PLANT_CORE_API void plant_core_linear_outputs(const double C[360], const double D[900], const double y0[30],
+                                              const double dx[12], const double u[30], double y[30]);
 
 #ifdef __cplusplus
 }

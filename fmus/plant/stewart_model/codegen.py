@@ -24,6 +24,15 @@ them in plain C functions):
     row-major; what the controller's decoupling ``B = M^-1 H_p`` needs
     (``stewart_ladrc.decoupling``; scale the payload's mass and inertia in
     ``params`` first).
+``stewart_tangent(X[12], u[30], params[81], seed[42]) -> dXdot[12], dy[30]``
+    The directional derivative of ``(Dynamics.derivative, Dynamics.outputs)`` at
+    ``(X, u)`` along ``seed`` (forward-mode automatic differentiation of the same
+    traced expressions): with ``seed`` the unit vector ``e_j`` it is column ``j`` of
+    ``[A B; C D]``, so 42 calls give the linearization that
+    :func:`~stewart_model.linearize.linearize` takes by the complex step. ``u`` is
+    the continuous model's input vector of :mod:`.linearize` (leg forces, wrench,
+    base pose, velocity, acceleration). One function per column costs 8.7k
+    operations; the full Jacobian as one function would cost 81k.
 
 ``Dynamics.derivative`` and ``Dynamics.outputs`` are traced as they are; their
 ``np.linalg.solve(M, rhs)`` (numpy cannot solve object arrays) becomes a Cholesky
@@ -78,7 +87,7 @@ N_PARAMS = sum(int(np.prod(p.shape, dtype=int)) for p in PLATFORM_PARAMETERS)
 #: stem of the generated files
 GENERATED_NAME = "stewart_plant_gen"
 #: the generated functions, in the order they are written
-FUNCTION_NAMES = ("stewart_derivative", "stewart_outputs", "stewart_home_mass_hp")
+FUNCTION_NAMES = ("stewart_derivative", "stewart_outputs", "stewart_home_mass_hp", "stewart_tangent")
 
 #: inputs of the state functions: name and length
 STATE_INPUTS = (("X", N_STATE), ("base_pose", 6), ("base_vel", 6), ("base_acc", 6), ("Fa", 6), ("wrench", 6),
@@ -330,7 +339,18 @@ def build_functions(solver: str = "cholesky", cse: bool = True) -> Dict[str, "ob
         geom = SimpleNamespace(base_joints=dyn_h.b, payload_joints=dyn_h.p, home_position=dyn_h.home)
         Hp = inverse_kinematics(geom, np.zeros(6)).Hp
         f_home = ca.Function("stewart_home_mass_hp", [p], [_col(Mh), _col(Hp)], ["params"], ["M", "Hp"], opts)
-    return {"stewart_derivative": f_der, "stewart_outputs": f_out, "stewart_home_mass_hp": f_home}
+        # the linearization's columns: forward derivatives along a seed of (X, u), u in linearize's order
+        z = ca.vertcat(sym["X"], sym["Fa"], sym["wrench"], sym["base_pose"], sym["base_vel"], sym["base_acc"])
+        u = z[N_STATE:]
+        seed = ca.SX.sym("seed", z.shape[0])
+        dz = ca.jtimes(ca.vertcat(_col(xdot), _col(y)), z, seed)
+        tangent = ca.Function("stewart_tangent_of_z", [z, p, seed], [dz[:N_STATE], dz[N_STATE:]])
+        Xs, us = ca.SX.sym("X", N_STATE), ca.SX.sym("u", u.shape[0])
+        dX, dy = tangent(ca.vertcat(Xs, us), p, seed)
+        f_tan = ca.Function("stewart_tangent", [Xs, us, p, seed], [dX, dy], ["X", "u", "params", "seed"],
+                            ["dXdot", "dy"], opts)
+    return {"stewart_derivative": f_der, "stewart_outputs": f_out, "stewart_home_mass_hp": f_home,
+            "stewart_tangent": f_tan}
 
 
 @dataclass(frozen=True)
@@ -426,9 +446,12 @@ def generate(outdir, solver: str = "cholesky", cse: bool = True) -> GeneratedCod
 #: stem of the compiled library (plant_core.c + the generated C)
 LIBRARY_STEM = "stewart_plant_core"
 #: plant_core.h's PLANT_CORE_ABI this binding is written for
-PLANT_CORE_ABI = 1
-#: return codes of plant_core_step (plant_core.h's PlantCoreStatus)
-STATUS = {0: "ok", 1: "diverged", 2: "bad argument", 3: "evaluation failed"}
+PLANT_CORE_ABI = 2
+#: return codes of plant_core's functions (plant_core.h's PlantCoreStatus)
+STATUS = {0: "ok", 1: "diverged", 2: "bad argument", 3: "evaluation failed", 4: "no static equilibrium",
+          5: "singular matrix", 6: "out of memory"}
+#: rows and columns of the linear mode's W (plant_core.h's PLANT_CORE_W_ROWS, PLANT_CORE_W_COLS)
+W_SHAPE = (N_STATE + N_OUTPUT, N_STATE + 42 + 1)
 
 
 class PlantCoreError(RuntimeError):
@@ -544,9 +567,25 @@ class PlantCore:
         lib.plant_core_home_mass_hp.restype = I
         lib.plant_core_initial_state.argtypes = [P, P, P]
         lib.plant_core_initial_state.restype = None
+        lib.plant_core_home_decoupling.argtypes = [P, P]
+        lib.plant_core_home_decoupling.restype = I
+        lib.plant_core_equilibrium.argtypes = [P, P, P]
+        lib.plant_core_equilibrium.restype = I
+        lib.plant_core_linearize.argtypes = [P] * 9
+        lib.plant_core_linearize.restype = I
+        lib.plant_core_discretize.argtypes = [P] * 6 + [D, P]
+        lib.plant_core_discretize.restype = I
+        lib.plant_core_expm.argtypes = [I, P, P]
+        lib.plant_core_expm.restype = I
+        lib.plant_core_linear_step.argtypes = [P, P, P, D]
+        lib.plant_core_linear_step.restype = I
+        lib.plant_core_linear_outputs.argtypes = [P] * 6
+        lib.plant_core_linear_outputs.restype = None
         self.lib = lib
         #: the raw step function, ``(X, y, u, params: addresses, h, substeps, limit2) -> status``
         self.step_raw = lib.plant_core_step
+        #: the raw linear step, ``(W, xin, r: addresses, limit2) -> status`` (plant_core_linear_step)
+        self.linear_step_raw = lib.plant_core_linear_step
 
     @staticmethod
     def _in(a, n, name):
@@ -632,6 +671,92 @@ class PlantCore:
         X = np.empty(12)
         self.lib.plant_core_initial_state(pose.ctypes.data, rate.ctypes.data, X.ctypes.data)
         return X
+
+    # ------------------------------------------------------------------ the linear mode
+    def home_decoupling(self, params) -> np.ndarray:
+        """``B = M^-1 H_p`` at home (``plant_core_home_decoupling``), (6, 6).
+
+        Raises
+        ------
+        numpy.linalg.LinAlgError
+            If the mass matrix is singular or not finite.
+        """
+        p = self._in(params, N_PARAMS, "params")
+        B = np.empty(36)
+        status = self.lib.plant_core_home_decoupling(p.ctypes.data, B.ctypes.data)
+        self._check(status, "plant_core_home_decoupling")
+        if status:
+            raise np.linalg.LinAlgError("the mass matrix at home is singular or not finite")
+        return B.reshape(6, 6)
+
+    def equilibrium(self, params) -> np.ndarray:
+        """The static equilibrium state (``plant_core_equilibrium``; :func:`.linearize.equilibrium`).
+
+        Raises
+        ------
+        RuntimeError
+            If Newton's method finds none (the message gives the residual, as numpy's).
+        """
+        import ctypes
+
+        p = self._in(params, N_PARAMS, "params")
+        X = np.empty(12)
+        res = ctypes.c_double(0.0)
+        status = self.lib.plant_core_equilibrium(p.ctypes.data, X.ctypes.data, ctypes.byref(res))
+        self._check(status, "plant_core_equilibrium")
+        if status:
+            raise RuntimeError(f"no static equilibrium found (residual {res.value:.3g})")
+        return X
+
+    def linearize(self, X0, params, u0=None):
+        """``LinearModel`` about ``(X0, u0)`` (``plant_core_linearize``; :func:`.linearize.linearize`)."""
+        from .linearize import N_INPUT, LinearModel
+
+        X0, p = self._in(X0, 12, "X0"), self._in(params, N_PARAMS, "params")
+        u0 = self._in(np.zeros(N_INPUT) if u0 is None else u0, N_INPUT, "u0")
+        A, B, C, D = np.empty((12, 12)), np.empty((12, N_INPUT)), np.empty((N_OUTPUT, 12)), np.empty((N_OUTPUT, N_INPUT))
+        f0, y0 = np.empty(12), np.empty(N_OUTPUT)
+        self._check(self.lib.plant_core_linearize(*[a.ctypes.data for a in (X0, u0, p, A, B, C, D, f0, y0)]),
+                    "plant_core_linearize")
+        return LinearModel(A, B, C, D, X0.copy(), u0.copy(), f0, y0)
+
+    def discretize(self, lin, h: float) -> np.ndarray:
+        """``W`` of ``DiscreteLinearPlant(lin, h)`` (``plant_core_discretize``), shape (42, 55).
+
+        Raises
+        ------
+        ValueError
+            If ``h`` or the model is not finite (the exponential cannot be formed).
+        """
+        args = [np.ascontiguousarray(a, dtype=float) for a in (lin.A, lin.B, lin.C, lin.D, lin.f0, lin.y0)]
+        W = np.empty(W_SHAPE)
+        status = self.lib.plant_core_discretize(*[a.ctypes.data for a in args], float(h), W.ctypes.data)
+        self._check(status, "plant_core_discretize")
+        if status:
+            raise ValueError(f"plant_core_discretize: {STATUS.get(status, status)} (h = {h!r})")
+        return W
+
+    def expm(self, M) -> np.ndarray:
+        """The matrix exponential of a square matrix (``plant_core_expm``: Pade 13, scaling and squaring)."""
+        M = np.ascontiguousarray(M, dtype=float)
+        if M.ndim != 2 or M.shape[0] != M.shape[1]:
+            raise ValueError(f"M must be square, got shape {M.shape}")
+        E = np.empty_like(M)
+        status = self.lib.plant_core_expm(M.shape[0], M.ctypes.data, E.ctypes.data)
+        if status:
+            raise ValueError(f"plant_core_expm: {STATUS.get(status, status)}")
+        return E
+
+    def linear_outputs(self, lin, dx, u) -> np.ndarray:
+        """The linear model's outputs ``(y0 + C dx) + D u`` (``plant_core_linear_outputs``), shape (30,)."""
+        from .linearize import N_INPUT
+
+        C, D, y0 = (np.ascontiguousarray(a, dtype=float) for a in (lin.C, lin.D, lin.y0))
+        dx, u = self._in(dx, 12, "dx"), self._in(u, N_INPUT, "u")
+        y = np.empty(N_OUTPUT)
+        self.lib.plant_core_linear_outputs(C.ctypes.data, D.ctypes.data, y0.ctypes.data, dx.ctypes.data,
+                                           u.ctypes.data, y.ctypes.data)
+        return y
 
 
 def main(argv: Sequence[str] | None = None) -> int:
