@@ -6,11 +6,18 @@ physics in :mod:`stewart_model`. Two solver modes (``solver.mode``):
 * ``linear`` (default): the exact discretisation of the plant linearised about its
   static equilibrium, one matrix-vector product per step.
 * ``nonlinear``: the full nonlinear dynamics, ``solver.substeps`` RK4 steps per
-  communication step: in compiled C when the FMU carries the plant core
-  (``resources/stewart_plant_core.so``: ``fmus/native/plant_core.c`` and the C that
-  ``stewart_model.codegen`` generates from the numpy model), else in numpy
-  (:func:`stewart_model.integrate.rk4_step`). Both give the same numbers to about
-  1e-13 relative; the instance logs which one it uses when it leaves initialization.
+  communication step.
+
+Both modes run in compiled C when the FMU carries the plant core
+(``resources/stewart_plant_core.so``: ``fmus/native/plant_core.c`` and the C that
+``stewart_model.codegen`` generates from the numpy model), else in numpy
+(:mod:`stewart_model.linearize`, :func:`stewart_model.integrate.rk4_step`); the
+instance logs which one it uses when it leaves initialization. The compiled path
+builds the linear model too (equilibrium, linearization, matrix exponential) and
+calls no BLAS: its numbers are the same doubles in every host and process, whichever
+BLAS kernel the process picked. The numpy path is the readable reference; the two
+agree to about 1e-13 relative (``tests/unit/test_codegen.py``,
+``tests/unit/test_plant_core_linear.py``).
 
 Both hold forces and wrench constant over a step and integrate the base motion as
 the fourth-order Taylor polynomial of its pose, from the pose and its first four
@@ -49,7 +56,7 @@ _LOADED_CORES = {}  # path -> PlantCore or PlantCoreError: each library is loade
 MAX_SUBSTEPS = 1000
 
 def find_plant_core(resources):
-    """The compiled plant core to use, and a sentence saying which path the nonlinear mode takes.
+    """The compiled plant core to use, and a sentence saying which path the plant takes.
 
     Parameters
     ----------
@@ -65,14 +72,14 @@ def find_plant_core(resources):
     """
     hook = PLANT_CORE_LIBRARY
     if hook is False:
-        return None, "nonlinear mode in numpy (StewartPlatform.PLANT_CORE_LIBRARY is False)"
+        return None, "numpy (StewartPlatform.PLANT_CORE_LIBRARY is False)"
     if hook is not None:
         path = os.fspath(hook)
     else:
         found = [os.path.join(resources, f) for f in _PLANT_CORE_FILES if resources]
         found = [f for f in found if os.path.isfile(f)]
         if not found:
-            return None, (f"nonlinear mode in numpy: no compiled plant core ({_PLANT_CORE_FILES[0]}) in the FMU's "
+            return None, (f"numpy: no compiled plant core ({_PLANT_CORE_FILES[0]}) in the FMU's "
                           f"resources {resources!r}")
         path = found[0]
     core = _LOADED_CORES.get(path)
@@ -83,8 +90,8 @@ def find_plant_core(resources):
             core = e
         _LOADED_CORES[path] = core
     if isinstance(core, PlantCoreError):
-        return None, f"nonlinear mode in numpy: the compiled plant core is unusable ({core})"
-    return core, f"nonlinear mode in compiled C: plant core {path}"
+        return None, f"numpy: the compiled plant core is unusable ({core})"
+    return core, f"compiled C: plant core {path}"
 
 
 class StewartPlatform(ArraySlave):
@@ -150,11 +157,25 @@ class StewartPlatform(ArraySlave):
         self.initial_dependencies = by
         self._cache_key = None
         self._discrete = {}
+        self._found_core = None
 
     # ------------------------------------------------------------------ model
     def _platform(self) -> Platform:
         v = self.values
         return platform_from_values({name: v[sl] for name, sl in self.params.items()})
+
+    def _plant_core(self):
+        """``(PlantCore or None, why)``: the compiled core this instance uses, looked up once."""
+        if self._found_core is None:
+            self._found_core = find_plant_core(self.resources)
+        return self._found_core
+
+    def _param_vector(self) -> np.ndarray:
+        """The platform parameters as the compiled core takes them (PLATFORM_PARAMETERS, flat)."""
+        first, last = self.params[PLATFORM_PARAMETERS[0].name], self.params[PLATFORM_PARAMETERS[-1].name]
+        p = np.array(self.values[first.start:last.stop], dtype=np.float64)
+        assert p.size == N_PARAMS
+        return p
 
     def _model(self):
         """(mode, Dynamics, equilibrium state, LinearModel or None), cached on the parameters."""
@@ -169,11 +190,20 @@ class StewartPlatform(ArraySlave):
         key = (self.values[self.p_slice].tobytes(), mode)
         if key != self._cache_key:
             platform = self._platform()  # ParameterError for values out of their ranges
+            core, _ = self._plant_core()
             try:
                 with one_blas_thread():  # matrices large enough for OpenBLAS's pool (see stewart_slavekit)
                     dyn = Dynamics(platform)
-                    xeq = equilibrium(dyn)
-                    lin = linearize(dyn, xeq) if mode == "linear" else None
+                    if core is not None:  # no BLAS: the same doubles in every process
+                        pv = self._param_vector()
+                        xeq = core.equilibrium(pv)
+                        lin = core.linearize(xeq, pv) if mode == "linear" else None
+                    else:
+                        xeq = equilibrium(dyn)
+                        lin = linearize(dyn, xeq) if mode == "linear" else None
+                    if lin is not None and not all(np.isfinite(a).all() for a in (lin.A, lin.B, lin.C, lin.D,
+                                                                                  lin.f0, lin.y0)):
+                        raise FloatingPointError("the linearization about the equilibrium is not finite")
             except (np.linalg.LinAlgError, RuntimeError, FloatingPointError, ZeroDivisionError, OverflowError) as e:
                 # valid values one by one, but together no platform (a joint moved far away, a leg
                 # stiffness that leaves no equilibrium): refused, naming what was changed
@@ -187,7 +217,11 @@ class StewartPlatform(ArraySlave):
     def _initial_state(self, dyn):
         pose = self.values[self.s_x0]
         rate = self.values[self.s_v0]
-        X = np.concatenate([pose, rate[:3], omega_matrix(pose[3:]) @ rate[3:]])
+        core, _ = self._plant_core()
+        if core is not None:
+            X = core.initial_state(pose, rate)
+        else:
+            X = np.concatenate([pose, rate[:3], omega_matrix(pose[3:]) @ rate[3:]])
         L = dyn.platform.geometry.home_lengths()
         if not np.all(np.isfinite(X)) or pose[:3] @ pose[:3] >= L.min() ** 2:
             raise ParameterError("initial.pose", pose.tolist(), f"must be finite and within {L.min():.3g} m of home")
@@ -200,8 +234,15 @@ class StewartPlatform(ArraySlave):
         except ParameterError as e:
             self.refuse(e)
         u = self.values[self.u_slice]
+        core, _ = self._plant_core()
         if lin is None:
-            y = dyn.outputs(X, BaseMotion(u[12:18], u[18:24], u[24:30]), u[0:6], u[6:12])
+            base = BaseMotion(u[12:18], u[18:24], u[24:30])
+            if core is not None:
+                y = core.outputs(X, base, u[0:6], u[6:12], self._param_vector())
+            else:
+                y = dyn.outputs(X, base, u[0:6], u[6:12])
+        elif core is not None:
+            y = core.linear_outputs(lin, X - xeq, u[:30])
         else:
             y = lin.y0 + lin.C @ (X - xeq) + lin.D @ u[:30]
         self.values[self.y_slice] = y
@@ -223,45 +264,56 @@ class StewartPlatform(ArraySlave):
         assert self.xin.size == 55 and self.r.size == 42
         v[self.x_slice] = X - xeq
         v[self.one_slice] = 1.0
-        self._xin_x, self._r_x, self._r_pos = self.xin[:12], self.r[:12], self.r[:3]
+        self._xin_x, self._r_x = self.xin[:12], self.r[:12]
+        self._r_next = np.empty(self.r.size)  # the numpy linear step's result, committed if it is accepted
         self.limit2 = float(dyn.platform.geometry.home_lengths().min() ** 2)
         self._h = None
         self._core_step = None
-        if mode == "nonlinear":
-            self._bind_plant_core()
+        self._linear_step = None
+        self._bind_plant_core()
         self.update_initial_outputs()
 
     def _bind_plant_core(self):
-        """Use the compiled plant core in nonlinear mode if there is one (logged either way).
+        """Step in the compiled plant core if there is one (logged either way).
 
-        The core steps in place: the state in ``self.X`` (never rebound while bound,
-        restored in place), the inputs and outputs in ``self.values`` (never rebound
-        after ``finalize``), the parameters in a private copy taken here (they are
-        fixed after initialization, as ``self.dyn`` is).
+        The core steps in place. Nonlinear mode: the state in ``self.X`` (never rebound
+        while bound, restored in place), the inputs and outputs in ``self.values``
+        (never rebound after ``finalize``), the parameters in a private copy taken here
+        (they are fixed after initialization, as ``self.dyn`` is). Linear mode:
+        ``[x; u; 1]`` and ``[x_next; y]`` in ``self.values``, ``W`` in the cache of
+        :meth:`_set_step`.
         """
-        core, why = find_plant_core(self.resources)
-        self.log(why)
+        core, why = self._plant_core()
+        self.log(f"{self.mode} mode in {why}")
         if core is None:
             return
-        first, last = self.params[PLATFORM_PARAMETERS[0].name], self.params[PLATFORM_PARAMETERS[-1].name]
-        self._core_params = np.array(self.values[first.start:last.stop], dtype=np.float64)
-        assert self._core_params.size == N_PARAMS
-        self.X = np.ascontiguousarray(self.X, dtype=np.float64)
+        self._core = core
         base, item = self.values.ctypes.data, self.values.itemsize
+        if self.mode == "linear":
+            self._linear_step = core.linear_step_raw
+            self._lin_args = (base + self.x_slice.start * item, base + self.xn_slice.start * item)
+            return
+        self._core_params = self._param_vector()
+        self.X = np.ascontiguousarray(self.X, dtype=np.float64)
         self._core_args = (self.X.ctypes.data, base + self.y_slice.start * item, base + self.u_slice.start * item,
                            self._core_params.ctypes.data)
         self._core_step = core.step_raw
-        self._core = core
 
     # ------------------------------------------------------------------ stepping
     def step(self, t, h):
         if self.mode == "linear":
             if h != self._h:
                 self._set_step(h)
-            np.dot(self._W, self.xin, out=self.r)  # outputs land in place
-            x, y, z = self._r_pos.tolist()
-            if not x * x + y * y + z * z < self.limit2:  # also catches NaN
+            if self._linear_step is not None:  # compiled: [x_next; y] = W [x; u; 1] in place, or nothing changes
+                if self._linear_step(self._W_address, *self._lin_args, self.limit2):
+                    return self._step_error(t, h)
+                return None
+            r = self._r_next
+            np.dot(self._W, self.xin, out=r)
+            x, y, z = r[:3].tolist()
+            if not x * x + y * y + z * z < self.limit2:  # also catches NaN; a refused step changes nothing
                 return self._step_error(t, h)
+            self.r[:] = r  # outputs land in place
             self._xin_x[:] = self._r_x
             return None
         if self._core_step is not None:  # compiled plant core: X and the outputs in place
@@ -283,9 +335,15 @@ class StewartPlatform(ArraySlave):
     def _set_step(self, h):
         W = self._discrete.get(h)
         if W is None:
-            with one_blas_thread():  # the matrix exponential, on the first step of each step size
-                W = self._discrete[h] = DiscreteLinearPlant(self._model()[3], h).W
+            lin = self._model()[3]
+            if self._linear_step is not None:  # the matrix exponential, on the first step of each step size
+                W = self._core.discretize(lin, h)
+            else:
+                with one_blas_thread():
+                    W = DiscreteLinearPlant(lin, h).W
+            W = self._discrete[h] = np.ascontiguousarray(W, dtype=np.float64)
         self._W, self._h = W, h
+        self._W_address = W.ctypes.data
 
     def _core_failure(self, status, t, h):
         return (f"the compiled plant core ({self._core.path}) failed in the step from t = {t:.6g} s "
