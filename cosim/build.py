@@ -121,8 +121,11 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
         cc = "no compiler"
     h = hashlib.sha256(f"{pythonfmu.__version__} {__version__} {sys.prefix} {sys.version} {binary} {cc}".encode())
     extra = [PYFMU_SOURCE, PYFMU_PROBE, *FMI2_BASE]
-    if src.name == "StewartPlatform":  # its nonlinear mode steps in the compiled, generated dynamics
-        extra += [SOURCE_ROOT / "fmus" / "native" / "plant_core.c", SOURCE_ROOT / "fmus" / "native" / "plant_core.h"]
+    native = SOURCE_ROOT / "fmus" / "native"
+    if src.name in ("StewartPlatform", "LADRC"):  # they step in compiled C (the plant core, the LADRC law)
+        extra += [native / "plant_core.c", native / "plant_core.h"]
+    if src.name == "LADRC":
+        extra += [native / "ladrc_core.c", native / "ladrc_core.h"]
     for p in src.paths() + extra:
         if not p.exists():
             raise BuildError(
@@ -190,6 +193,8 @@ def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False
         attach_pyfmu(fmu, cache_dir=out_dir / ".pyfmu")
     if name == "StewartPlatform":
         _attach_plant_core(fmu, out_dir / ".plant_core")
+    if name == "LADRC":
+        _attach_ladrc_core(fmu, out_dir / ".plant_core")
     problems = check_fmu(fmu)
     if problems:
         raise BuildError(f"FMU {name} built but fails validation:\n  " + "\n  ".join(problems))
@@ -243,9 +248,10 @@ def build_all(out_dir: Path | str = "build", force: bool = False, names: Sequenc
 
 
 def _attach_plant_core(fmu: Path, cache_dir: Path) -> bool:
-    """Put the compiled nonlinear dynamics (generated from the numpy model, ``fmus/native/plant_core.c``)
-    into the plant FMU as ``resources/stewart_plant_core.so``; its nonlinear mode then steps in C.
-    Without a compiler or CasADi the FMU keeps the numpy path (a warning says so)."""
+    """Put the compiled plant (the dynamics generated from the numpy model, ``fmus/native/plant_core.c``)
+    into the plant FMU as ``resources/stewart_plant_core.so``; both solver modes then run in C, the
+    linear one's model built there too (no BLAS: the same doubles in every process). Without a
+    compiler or CasADi the FMU keeps the numpy path (a warning says so)."""
     from .native import CompileError, CompilerNotFound
 
     try:
@@ -253,10 +259,43 @@ def _attach_plant_core(fmu: Path, cache_dir: Path) -> bool:
 
         lib = compile_plant_core(cache_dir)
     except (CompilerNotFound, CompileError, ImportError) as e:
-        log.warning("FMU StewartPlatform: its nonlinear mode stays in numpy (about 1 ms per step): %s", e)
+        log.warning("FMU StewartPlatform: it steps in numpy (its nonlinear mode about 1 ms per step, and its "
+                    "last bits follow the process's BLAS kernel): %s", e)
         return False
     ext = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
     _rewrite(fmu, {f"resources/stewart_plant_core{ext}": lib.read_bytes()}, drop=lambda n: False)
+    return True
+
+
+def compile_ladrc_core(cache_dir: Path) -> Path:
+    """The LADRC FMU's compiled law: ``fmus/native/ladrc_core.c`` with the plant core (for
+    ``B = M^-1 H_p``, ``plant_core_home_decoupling``) and the generated dynamics, one shared
+    library (cached by :func:`cosim.native.compile_shared`)."""
+    from stewart_model.codegen import generate
+
+    from .native import compile_shared, find_compiler
+
+    compiler = find_compiler()  # fail before generating when there is no compiler
+    native = SOURCE_ROOT / "fmus" / "native"
+    gen = generate(Path(cache_dir) / "generated")
+    libs = [] if sys.platform == "win32" else ["m"]
+    return compile_shared([gen.source, native / "plant_core.c", native / "ladrc_core.c"], cache_dir,
+                          "stewart_ladrc_core", include_dirs=[gen.source.parent, native], libraries=libs,
+                          compiler=compiler)
+
+
+def _attach_ladrc_core(fmu: Path, cache_dir: Path) -> bool:
+    """Put the compiled LADRC law into the controller FMU as ``resources/stewart_ladrc_core.so``
+    (:func:`compile_ladrc_core`); without a compiler or CasADi it keeps the numpy law."""
+    from .native import CompileError, CompilerNotFound
+
+    try:
+        lib = compile_ladrc_core(cache_dir)
+    except (CompilerNotFound, CompileError, ImportError) as e:
+        log.warning("FMU LADRC: its law runs in numpy (its last bits follow the process's BLAS kernel): %s", e)
+        return False
+    ext = {"win32": ".dll", "darwin": ".dylib"}.get(sys.platform, ".so")
+    _rewrite(fmu, {f"resources/stewart_ladrc_core{ext}": lib.read_bytes()}, drop=lambda n: False)
     return True
 
 

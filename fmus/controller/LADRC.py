@@ -7,6 +7,12 @@ explicit ``B``), and runs one controller sample per communication step. Timing:
 each ``doStep`` folds the measurement it was given and the force it last applied
 into the observer, then outputs the force to hold over the next step. See
 ``fmus/controller/README.md``.
+
+The law runs in compiled C when the FMU carries it (``resources/stewart_ladrc_core.so``:
+``fmus/native/ladrc_core.c``, with ``B = M^-1 H_p`` from the plant core), else in
+numpy (:class:`stewart_ladrc.law.MimoLADRC`); the instance logs which when it leaves
+initialization. The compiled law calls no BLAS, so its numbers are the same doubles in
+every host and process, and the same as the native twin ``LADRCNative``'s.
 """
 from __future__ import annotations
 
@@ -17,11 +23,19 @@ import numpy as np
 from stewart_slavekit import ArraySlave, POSE_UNITS, VEL_UNITS, ACC_UNITS
 from stewart_model import ParameterError
 from stewart_model.calibrated import load_calibrated
+from stewart_model.codegen import N_PARAMS, PlantCore, PlantCoreError, param_slices
 from stewart_model.parameter_table import B_PARAMETERS, INERTIA_PARAMETERS, platform_from_values, platform_values
+from stewart_ladrc.core import CompiledLADRC, find_library
 from stewart_ladrc.decoupling import decoupling_matrix
 from stewart_ladrc.law import LADRCParams, MimoLADRC, validate_B
 
 TUNABLE = ("omega_o", "omega_c", "xi", "b0", "u_max")
+
+#: The compiled law (module-level hook): ``None`` (default) looks for ``stewart_ladrc_core.so``
+#: (``.dylib``, ``.dll``) in the FMU's resources folder; a path uses that library; ``False``
+#: never uses one (numpy).
+LADRC_CORE_LIBRARY = None
+_PLANT_CORES = {}  # library path -> PlantCore (B = M^-1 H_p) or PlantCoreError
 
 
 class LADRC(ArraySlave):
@@ -83,6 +97,7 @@ class LADRC(ArraySlave):
         self.s_B = slice(first, first + 36)
         # everything B is built from: model.*, the two scales, B[i,j] (consecutive positions)
         self._s_config = slice(next(iter(self.model.values())).start, self.s_B.stop)
+        self._law_lookup = None
         self.finalize()
         # --- model structure: step mode has no feedthrough; in initialization mode the
         # first force is computed from the initial measurement and the reference.
@@ -99,6 +114,36 @@ class LADRC(ArraySlave):
         self._ctrl = None
 
     # ------------------------------------------------------------------ configuration
+    def _law_library(self):
+        """``(LADRCLibrary or None, PlantCore or None, why)``: the compiled law this instance uses."""
+        if self._law_lookup is None:
+            lib, why = find_library(self.resources, LADRC_CORE_LIBRARY)
+            core = None
+            if lib is not None:
+                core = _PLANT_CORES.get(lib.path)
+                if core is None:
+                    try:
+                        core = PlantCore(lib.path)
+                    except PlantCoreError as e:
+                        core = e
+                    _PLANT_CORES[lib.path] = core
+                if isinstance(core, PlantCoreError):
+                    lib, core, why = None, None, f"numpy: the compiled law's plant model is unusable ({core})"
+            self._law_lookup = (lib, core, why)
+        return self._law_lookup
+
+    def _model_vector(self, mass_scale: float, inertia_scale: float) -> np.ndarray:
+        """The controller's model as the plant core takes it (PLATFORM_PARAMETERS, flat; the
+        parameters the mass matrix does not use are 0), the payload's mass and inertia scaled
+        as the native twin scales them."""
+        p = np.zeros(N_PARAMS)
+        where = param_slices()
+        for name, sl in self.model.items():
+            p[where[name]] = self.values[sl]
+        p[where["payload.mass"]] *= mass_scale
+        p[where["payload.inertia"]] *= inertia_scale
+        return p
+
     def _params(self) -> LADRCParams:
         v = self.values
         try:
@@ -125,15 +170,26 @@ class LADRC(ArraySlave):
             if not (math.isfinite(value) and value > 0):
                 raise ParameterError(name, float(value), "must be finite and > 0")
         try:
+            _, core, _ = self._law_library()
+            if core is not None:  # no LAPACK: the same doubles in every process, and the native twin's
+                model.with_payload_scale(ms, js)  # the scaled model's checks, as decoupling_matrix makes them
+                return core.home_decoupling(self._model_vector(float(ms), float(js)))
             return decoupling_matrix(model, ms, js)
         except ParameterError as e:  # the scaled model (e.g. a payload mass scaled to 0): name the FMU variable
             name = e.name if e.name.startswith("model.") else "model." + e.name
             raise ParameterError(name, e.value, f"{e.valid} (with model.mass_scale = {float(ms)!r}, "
                                                 f"model.inertia_scale = {float(js)!r})") from None
 
+    def _law(self, params: LADRCParams, B):
+        """The law: compiled if the FMU carries it, else numpy."""
+        lib, _, _ = self._law_library()
+        if lib is not None:
+            return CompiledLADRC(lib, params, validate_B(B, "B"), active=bool(self.other("active")))
+        return MimoLADRC(params, B)
+
     def _build(self):
         try:
-            ctrl = MimoLADRC(self._params(), self._B())
+            ctrl = self._law(self._params(), self._B())
         except ParameterError as e:
             if e.name == "h":  # the law's h is the FMU's sample_period
                 e = ParameterError("sample_period", e.value, e.valid)
@@ -165,6 +221,7 @@ class LADRC(ArraySlave):
         self._publish(self._build())
 
     def initialize(self):
+        self.log(f"law in {self._law_library()[2]}")
         self._ctrl = self._build()
         self._configure()
         self._publish(self._ctrl)
@@ -178,13 +235,25 @@ class LADRC(ArraySlave):
         self._yr_view = self.values[self.s_y.start:self.s_r.stop]  # both inputs (consecutive)
         self._out = self.values[self.s_u.start:self.s_z3.stop].reshape(5, 6)
         self._config_key = self._config()
+        self._compiled = isinstance(self._ctrl, CompiledLADRC)
+        if self._compiled:  # y, r and the five output rows, in place in self.values
+            base, item = self.values.ctypes.data, self.values.itemsize
+            self._step_addresses = (base + self.s_y.start * item, base + self.s_r.start * item,
+                                    base + self.s_u.start * item)
 
     def _config(self):
-        """The fixed configuration B is built from (to detect a restored state that changes it)."""
-        return self.values[self._s_config].tobytes(), bool(self.other("use_explicit_B"))
+        """The fixed configuration the law is built from (to detect a restored state that changes it)."""
+        return (self.values[self._s_config].tobytes(), bool(self.other("use_explicit_B")), bool(self.other("active")),
+                self.other("observer"), self.other("gains"), float(self.values[self.v["sample_period"]]))
 
     # ------------------------------------------------------------------ stepping
     def step(self, t, h):
+        if self._compiled:  # the whole doStep in C: checks, pending retune, law (ladrc_core.h)
+            if self.tuned:
+                v = self.values
+                self._ctrl.set_tuning(*(v[self.v[k]] for k in TUNABLE))
+                self.tuned = False
+            return self._ctrl.fmu_step(t, h, *self._step_addresses)
         if abs(h - self._h) > 1e-9 * self._h:
             return (f"communication step {h!r} s at t = {t:.6g} s differs from the controller's sample period "
                     f"sample_period = {self._h!r} s; run the master at {self._h!r} s or set sample_period "
@@ -231,7 +300,7 @@ class LADRC(ArraySlave):
             return
         if self._ctrl is None or self._config() != self._config_key:
             try:  # another configuration (or a fresh instance): rebuild, B included
-                self._ctrl = MimoLADRC(self._params(), self._B())
+                self._ctrl = self._law(self._params(), self._B())
             except Exception as e:
                 self.refuse(e)
             self._configure()

@@ -1,7 +1,12 @@
 """The LADRC controller FMU, built with pythonfmu and run under fmpy like any FMI tool would.
 
 References are independent of the adapter (``fmus/controller/LADRC.py``): the law
-:class:`stewart_ladrc.law.MimoLADRC` driven in plain Python, and an analytic
+the FMU carries, driven in plain Python (``fmu_law``: its compiled law
+``resources/stewart_ladrc_core.so`` through :class:`stewart_ladrc.core.CompiledLADRC`,
+with ``B`` from the same library's plant core; :class:`stewart_ladrc.law.MimoLADRC` for
+an FMU built without a C compiler), compared bit for bit; the numpy law
+:class:`~stewart_ladrc.law.MimoLADRC` itself, to the 1e-12 the two laws agree to
+(``tests/unit/test_ladrc_core.py``); and an analytic
 discrete closed loop made of the plant's exact discretisation
 (:class:`stewart_model.linearize.DiscreteLinearPlant`, the same fourth-order
 Taylor base hold as the plant FMU) and the controller's state-space model
@@ -76,6 +81,41 @@ def ctrl_dir(ctrl_fmu):
 @pytest.fixture(scope="module")
 def plant_dir(plant_fmu):
     return extract(plant_fmu)
+
+
+@pytest.fixture(scope="module")
+def fmu_law(ctrl_dir):
+    """``fmu_law(params, B=None, mass_scale=1.0, inertia_scale=1.0)``: the law the FMU runs, as a plain object.
+
+    ``B=None``: the decoupling matrix of the calibrated model with the payload's mass and
+    inertia scaled, computed as the FMU computes it (its plant core's
+    ``plant_core_home_decoupling``, or ``decoupling_matrix`` for the numpy law).
+    """
+    from pathlib import Path
+
+    from stewart_ladrc.core import CompiledLADRC, LADRCLibrary
+    from stewart_model.codegen import N_PARAMS, PlantCore, param_slices
+    from stewart_model.parameter_table import platform_values
+
+    so = Path(ctrl_dir) / "resources" / "stewart_ladrc_core.so"
+    platform = Platform.from_calibration()
+    if not so.is_file():  # built without a compiler: the FMU runs the numpy law
+        return lambda params, B=None, mass_scale=1.0, inertia_scale=1.0: MimoLADRC(
+            params, decoupling_matrix(platform, mass_scale, inertia_scale) if B is None else B)
+    library, core = LADRCLibrary(so), PlantCore(so)
+    where, values = param_slices(), platform_values(platform)
+
+    def make(params, B=None, mass_scale=1.0, inertia_scale=1.0):
+        if B is None:
+            p = np.zeros(N_PARAMS)
+            for name, sl in where.items():
+                p[sl] = values[name].ravel()
+            p[where["payload.mass"]] *= mass_scale
+            p[where["payload.inertia"]] *= inertia_scale
+            B = core.home_decoupling(p)
+        return CompiledLADRC(library, params, B)
+
+    return make
 
 
 @pytest.fixture(scope="module")
@@ -451,17 +491,43 @@ def test_a_step_other_than_sample_period_is_discarded(ctrl_md, ctrl_dir, B_model
         assert e.value.status == DISCARD
         assert "sample_period" in s.text and "0.001" in s.text and "0.0005" in s.text, s.text
         assert np.array_equal(s.get(OUTPUTS), before)  # nothing happened
-        # the instance is still usable with the right step
+        # the instance is still usable with the right step: it gives a fresh instance's first step
         s.step(0.0, H)
+        fresh = Slave(ctrl_md, ctrl_dir, "fresh").exit()
+        try:
+            fresh.set(POSE_IN, measurement(1))
+            fresh.step(0.0, H)
+            np.testing.assert_array_equal(s.get(OUTPUTS), fresh.get(OUTPUTS))
+        finally:
+            fresh.close()
+        # ... which is the law's (the FMU's compiled law against the numpy reference)
         ref = MimoLADRC(LADRCParams.from_paper(), B_model)
         ref.initialize(np.zeros(6), np.zeros(6))
         ref.step(measurement(1), np.zeros(6))
-        np.testing.assert_array_equal(s.get(OUTPUTS), law_outputs(ref))
+        expected = law_outputs(ref)
+        assert np.abs(s.get(OUTPUTS) - expected).max() <= 1e-13 * np.abs(expected).max()
     finally:
         s.close()
 
 
-def test_sample_period_sets_the_step(ctrl_md, ctrl_dir, B_model):
+def test_the_fmus_law_is_the_numpy_law_to_rounding(ctrl_md, ctrl_dir, B_model):
+    """400 steps of the FMU on the synthetic measurement against the numpy law with numpy's B:
+    each output block (force, command, z1, z2, z3) within 1e-12 of its largest value."""
+    s = Slave(ctrl_md, ctrl_dir, "ctrl").exit()
+    try:
+        got = run_alone(s, 400)
+    finally:
+        s.close()
+    ref = MimoLADRC(LADRCParams.from_paper(), B_model)
+    ref.initialize(np.zeros(6), np.zeros(6))
+    want = run_law(ref, 400)
+    for block in range(5):
+        g, w = got[:, 6 * block:6 * block + 6], want[:, 6 * block:6 * block + 6]
+        assert np.abs(w).max() > 0
+        assert np.abs(g - w).max() <= 1e-12 * np.abs(w).max(), (block, np.abs(g - w).max() / np.abs(w).max())
+
+
+def test_sample_period_sets_the_step(ctrl_md, ctrl_dir, B_model, fmu_law):
     """sample_period = 1e-3 with steps of 1e-3 runs, and is the law at h = 1e-3."""
     h = 1e-3
     s = Slave(ctrl_md, ctrl_dir, "ctrl", {"sample_period": h}).exit()
@@ -472,7 +538,7 @@ def test_sample_period_sets_the_step(ctrl_md, ctrl_dir, B_model):
         assert e.value.status == DISCARD
     finally:
         s.close()
-    ref = MimoLADRC(LADRCParams.from_paper(h=h), B_model)
+    ref = fmu_law(LADRCParams.from_paper(h=h))
     ref.initialize(np.zeros(6), np.zeros(6))
     np.testing.assert_array_equal(got, run_law(ref, 50))
     ref5 = MimoLADRC(LADRCParams.from_paper(), B_model)
@@ -613,7 +679,7 @@ def test_refusals_leave_the_host_process_healthy(ctrl_fmu, tmp_path):
     assert done.returncode == 0 and "healthy" in done.stdout, (done.returncode, done.stderr[-2000:])
 
 
-def test_explicit_B_is_used(ctrl_md, ctrl_dir, B_model):
+def test_explicit_B_is_used(ctrl_md, ctrl_dir, B_model, fmu_law):
     """use_explicit_B = true with a valid B: the law with that B (and the model parameters ignored)."""
     B = B_model @ np.diag([1.0, 1.1, 0.9, 1.2, 0.8, 1.05])
     start = {name: float(v) for (name, _), v in zip(B_PARAMETERS, B.ravel())}
@@ -622,7 +688,7 @@ def test_explicit_B_is_used(ctrl_md, ctrl_dir, B_model):
         got = run_alone(s, 20)
     finally:
         s.close()
-    ref = MimoLADRC(LADRCParams.from_paper(), B)
+    ref = fmu_law(LADRCParams.from_paper(), B)
     ref.initialize(np.zeros(6), np.zeros(6))
     np.testing.assert_array_equal(got, run_law(ref, 20))
 
@@ -641,21 +707,21 @@ def test_model_scale_changes_B(ctrl_md, ctrl_dir, platform):
 # ---------------------------------------------------------------------------- 6. tuning during the run
 @pytest.mark.parametrize("name, value", [("omega_c", 200.0), ("omega_o", 900.0), ("xi", 0.7), ("b0", 1.3),
                                          ("u_max", 1.0)])
-def test_retuning_takes_effect_at_the_next_step_and_keeps_the_observer(ctrl_md, ctrl_dir, B_model, name, value):
+def test_retuning_takes_effect_at_the_next_step_and_keeps_the_observer(ctrl_md, ctrl_dir, fmu_law, name, value):
     """A tunable parameter changed after step 40 changes the outputs of step 41 on; the observer state
-    is carried over (MimoLADRC.set_params driven the same way in plain Python, bit-exact)."""
+    is carried over (the law's set_params driven the same way in plain Python, bit-exact)."""
     n, k_tune = 80, 40
     s = Slave(ctrl_md, ctrl_dir, "ctrl").exit()
     try:
         got = run_alone(s, n, before_step=lambda k: s.set([name], [value]) if k == k_tune else None)
     finally:
         s.close()
-    ref = MimoLADRC(LADRCParams.from_paper(), B_model)
+    ref = fmu_law(LADRCParams.from_paper())
     ref.initialize(np.zeros(6), np.zeros(6))
     want = run_law(ref, n, before_step=lambda k: ref.set_params(ref.params.replace(**{name: value}))
                    if k == k_tune else None)
     np.testing.assert_array_equal(got, want)
-    plain = MimoLADRC(LADRCParams.from_paper(), B_model)
+    plain = fmu_law(LADRCParams.from_paper())
     plain.initialize(np.zeros(6), np.zeros(6))
     untuned = run_law(plain, n)
     np.testing.assert_array_equal(got[:k_tune], untuned[:k_tune])  # nothing changes before
@@ -702,7 +768,7 @@ def test_inactive_controller_outputs_zero_force(ctrl_md, ctrl_dir):
         active.close()
 
 
-def test_large_reference_step_saturates_the_force_not_the_command(ctrl_md, ctrl_dir, B_model):
+def test_large_reference_step_saturates_the_force_not_the_command(ctrl_md, ctrl_dir, fmu_law):
     """A 1 cm reference step in z: leg.force is clipped to +-u_max (= 20 N here), leg.force_command
     exceeds it; both are the law's, bit-exact, in initialization mode and over 40 steps."""
     u_max = 20.0
@@ -719,7 +785,7 @@ def test_large_reference_step_saturates_the_force_not_the_command(ctrl_md, ctrl_
     finally:
         s.close()
     out = np.array(out)
-    ref = MimoLADRC(LADRCParams.from_paper(u_max=u_max), B_model)
+    ref = fmu_law(LADRCParams.from_paper(u_max=u_max))
     ref.initialize(np.zeros(6), r)
     want = [law_outputs(ref)]
     for k in range(40):
@@ -737,7 +803,7 @@ def test_large_reference_step_saturates_the_force_not_the_command(ctrl_md, ctrl_
 @pytest.mark.parametrize("observer", ["current", "predictive", "euler"])
 @pytest.mark.parametrize("name, value", [("payload.pose[2]", math.nan), ("payload.pose[6]", math.inf),
                                          ("reference[4]", math.nan)], ids=["pose-nan", "pose-inf", "reference-nan"])
-def test_non_finite_input_ends_the_step_with_discard(ctrl_md, ctrl_dir, B_model, observer, name, value):
+def test_non_finite_input_ends_the_step_with_discard(ctrl_md, ctrl_dir, fmu_law, observer, name, value):
     """fmi2Discard in the very step that gets the bad input, with a message naming it and the time;
     the outputs and the state are untouched (a retry with a finite input continues the run as if the
     bad step had not been tried), and terminate is allowed."""
@@ -758,13 +824,13 @@ def test_non_finite_input_ends_the_step_with_discard(ctrl_md, ctrl_dir, B_model,
         s.f.terminate()
     finally:
         s.f.freeInstance()
-    ref = MimoLADRC(LADRCParams.from_paper(observer=observer), B_model)
+    ref = fmu_law(LADRCParams.from_paper(observer=observer))
     ref.initialize(np.zeros(6), np.zeros(6))
     np.testing.assert_array_equal(retried, run_law(ref, 7)[3:])
 
 
 # ---------------------------------------------------------------------------- 9. two controllers and the plant
-def test_two_controllers_and_the_plant_in_one_process(plant_md, plant_dir, ctrl_md, ctrl_dir, B_model):
+def test_two_controllers_and_the_plant_in_one_process(plant_md, plant_dir, ctrl_md, ctrl_dir, B_model, fmu_law):
     """Two LADRC instances (different tuning and observer) next to the plant in one process (the
     FMUs share Python's module cache: stewart_model is bundled in both). One closes the loop, both
     get the same measurement; each is its own law, bit-exact, and the loop is the analytic one."""
@@ -775,8 +841,7 @@ def test_two_controllers_and_the_plant_in_one_process(plant_md, plant_dir, ctrl_
     second.close()
     ya, ua = run_analytic_loop(LADRCParams.from_paper(), B_model, n)
     assert np.abs(u - ua).max() < 1e-9 * np.abs(ua).max()
-    ref_b = MimoLADRC(LADRCParams.from_paper(omega_o=300.0, omega_c=100.0, observer="predictive"),
-                      decoupling_matrix(Platform.from_calibration(), 1.5))
+    ref_b = fmu_law(LADRCParams.from_paper(omega_o=300.0, omega_c=100.0, observer="predictive"), mass_scale=1.5)
     ref_b.initialize(y[0], np.zeros(6))
     want = [law_outputs(ref_b)]
     for k in range(n):

@@ -847,3 +847,84 @@ def test_time_format_equals_python(lib, adapter, B_cal, t):
     m_py = py.step(t, np.zeros(6), np.zeros(6), 1e-3)
     assert c.step(t, np.zeros(6), np.zeros(6), 1e-3) == DISCARD_STEP_SIZE
     assert c.msg == m_py
+
+
+# ----------------------------------------------------------------------------- the adapter on the C law
+@pytest.fixture(scope="module")
+def compiled_adapter(adapter, tmp_path_factory):
+    """The FMU adapter with the compiled law in its resources, as the build packs it
+    (``cosim.build.compile_ladrc_core``: ladrc_core.c, plant_core.c and the generated dynamics)."""
+    from cosim.build import compile_ladrc_core
+
+    try:
+        so = compile_ladrc_core(tmp_path_factory.mktemp("ladrc_core_lib"))
+    except (native.CompilerNotFound, ImportError) as e:
+        pytest.skip(f"the compiled law needs a C compiler and CasADi: {e}")
+    res = tmp_path_factory.mktemp("ladrc_resources_compiled")
+    (res / "pyfmu.cfg").write_text("")
+    (res / "stewart_ladrc_core.so").write_bytes(so.read_bytes())
+    return functools.partial(adapter.func, instance_name="compiled", resources=str(res))
+
+
+@pytest.mark.parametrize("observer, gains, active", ADAPTER_CASES)
+def test_the_adapter_on_the_compiled_law_is_the_c_core(lib, compiled_adapter, adapter, B_cal, rng, observer, gains,
+                                                       active):
+    """The adapter with the compiled law in its resources publishes the C core's doubles, step for step,
+    and refuses with its messages; against the numpy adapter it holds the law's 1e-12."""
+    from stewart_ladrc.core import CompiledLADRC
+
+    p = raw(observer=observer, gains=gains, omega_o=600.0, omega_c=200.0)
+    B = random_B(B_cal, rng)
+    comp, ref, c = PyAdapter(compiled_adapter, p, B, active), PyAdapter(adapter, p, B, active), CLaw(lib)
+    assert c.configure(p, B, active) == OK
+    y0, r = 1e-4 * rng.standard_normal(6), 1e-5 * rng.standard_normal(6)
+    assert comp.initialize(y0, r) is None and ref.initialize(y0, r) is None and c.initialize(y0, r) == OK
+    assert isinstance(comp.s._ctrl, CompiledLADRC) and isinstance(ref.s._ctrl, MimoLADRC)
+    out, numpy_out = [comp.out.copy()], [ref.out.copy()]
+    assert np.array_equal(comp.out, c.out)
+    tuning = {k: p[k] for k in TUNABLE}
+    for k in range(1, 401):
+        t = (k - 1) * H
+        y = measurement(k, 2e-4, 0.3, rng, 1e-6)
+        bad = y.copy()
+        bad[2] = math.inf
+        if k == 100:
+            before = comp.out.copy()
+            m = comp.step(t, bad, r)
+            assert c.step(t, bad, r) == DISCARD_INPUT and m == c.msg and np.array_equal(comp.out, before)
+        if k == 150:
+            for h in (2 * H, math.nan):
+                m = comp.step(t, y, r, h)
+                assert c.step(t, y, r, h) == DISCARD_STEP_SIZE and m == c.msg
+        if k == 200:
+            tuning.update(omega_o=-1.0)
+            for s in (comp, ref):
+                s.set_tuning(**tuning)
+            c.set_tuning(**tuning)
+            m = comp.step(t, y, r)
+            assert c.step(t, y, r) == DISCARD_RETUNE and m == c.msg == ref.step(t, y, r)
+            tuning.update(omega_o=700.0)
+            for s in (comp, ref):
+                s.set_tuning(**tuning)
+            c.set_tuning(**tuning)
+        assert comp.step(t, y, r) is None and ref.step(t, y, r) is None
+        assert c.step(t, y, r) == OK, c.msg
+        assert np.array_equal(comp.out, c.out), f"step {k}: the adapter's outputs are not the C core's"
+        out.append(comp.out.copy())
+        numpy_out.append(ref.out.copy())
+    err = rel_errors(np.array(out), np.array(numpy_out))
+    assert max(err.values()) <= RTOL, err
+
+
+def test_the_adapter_takes_B_from_the_plant_core(compiled_adapter, adapter):
+    """Without an explicit B the compiled adapter builds B = M^-1 H_p in C (no LAPACK): numpy's
+    ``decoupling_matrix`` to 1e-13 of its largest entry, and the same doubles in every instance."""
+    made = []
+    for make in (compiled_adapter, adapter, compiled_adapter):
+        s = make()
+        s._other.update(use_explicit_B=False)
+        made.append(np.array(s._B(), dtype=float))
+    compiled, reference, again = made
+    assert np.array_equal(compiled, again)
+    assert np.abs(compiled - reference).max() <= 1e-13 * np.abs(reference).max()
+    assert not np.array_equal(compiled, np.zeros((6, 6)))
