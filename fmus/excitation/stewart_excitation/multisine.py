@@ -209,12 +209,14 @@ class RandomMultisine(Signal):
 
     # Evaluation: with w2 = [w, w] and phi2 = [phi, phi + pi/2], sin(w2 tau + phi2)
     # holds the sines and the cosines of all lines, and K (5 x 2n) maps them to
-    # (p, v, a, j, s) in one product: one sin and one matrix product per time point.
+    # (p, v, a, j, s): one sin per line and time point. The sums over the lines are
+    # elementwise products reduced by numpy's add (a fixed order), not a matrix product:
+    # BLAS would give other last bits under another kernel (OPENBLAS_CORETYPE, CPU).
     def _scalar(self, t):
         tau = t - self.start
         if tau < -TIME_TOL:
             return 0.0, 0.0, 0.0, 0.0, 0.0
-        return tuple((self._K @ np.sin(self._w2 * tau + self._phi2)).tolist())
+        return tuple(np.add.reduce(self._K * np.sin(self._w2 * tau + self._phi2), axis=1).tolist())
 
     def _array(self, t):
         tau = t - self.start
@@ -225,7 +227,9 @@ class RandomMultisine(Signal):
         block = max(1, 2**19 // self._w2.size)  # bound the (block, 2n) temporaries
         for k in range(0, idx.size, block):
             i = idx[k:k + block]
-            out[i] = np.sin(np.outer(tau[i], self._w2) + self._phi2) @ self._K.T
+            S = np.sin(np.outer(tau[i], self._w2) + self._phi2)
+            for j in range(5):
+                out[i, j] = np.add.reduce(S * self._K[j], axis=1)
         return tuple(out[:, j].reshape(shape) for j in range(5))
 
 
