@@ -1,6 +1,8 @@
 """Shared fixtures: the calibrated platform, and FMUs built once per test session."""
 from __future__ import annotations
 
+from typing import Dict, NamedTuple
+
 import numpy as np
 import pytest
 
@@ -45,3 +47,74 @@ def default_ssp(tmp_path_factory):
     from cosim.system import default_ssp as pack
 
     return pack(tmp_path_factory.mktemp("system"))
+
+
+# ---------------------------------------------------------------------- BLAS kernels
+#: OpenBLAS core types a test may ask for, each with the CPU flag it needs
+#: (``/proc/cpuinfo``); forcing a kernel the CPU cannot run would crash the child.
+_CORE_TYPES = (("SkylakeX", "avx512f"), ("Haswell", "avx2"), ("Sandybridge", "avx"), ("Prescott", "sse3"))
+
+_KERNEL_SCRIPT = ("import json, numpy, threadpoolctl; print(json.dumps(sorted("
+                  "i.get('architecture') or '?' for i in threadpoolctl.threadpool_info() "
+                  "if i.get('internal_api') == 'openblas')))")
+
+
+def _blas_environment(overlay):
+    """This process's environment with the OpenBLAS variables replaced by ``overlay``."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OPENBLAS_")}
+    env.update(overlay)
+    return env
+
+
+class BlasKernel(NamedTuple):
+    """One OpenBLAS kernel choice: a label, the variables that force it, and a whole environment with them."""
+
+    label: str
+    overlay: Dict[str, str]
+    env: Dict[str, str]
+
+
+@pytest.fixture(scope="session")
+def blas_kernels():
+    """``[BlasKernel]``: environments under which numpy picks different OpenBLAS kernels.
+
+    The first is the environment without any ``OPENBLAS_*`` variable (the kernel
+    OpenBLAS picks for this CPU); each other one sets ``OPENBLAS_CORETYPE`` to a
+    kernel this CPU can run and that a child process really picks (asked of
+    threadpoolctl there), different from all before it; at most three in all. A
+    test that compares results across them is only a test if the kernels differ, so
+    this skips where fewer than two differ (numpy without OpenBLAS, a CPU with one
+    kernel).
+    """
+    import json
+    import subprocess
+    import sys
+
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = set(next((line for line in f if line.startswith("flags")), "").split())
+    except OSError:
+        flags = set()
+
+    def kernel(overlay):
+        proc = subprocess.run([sys.executable, "-c", _KERNEL_SCRIPT], env=_blas_environment(overlay),
+                              capture_output=True, text=True, timeout=120)
+        assert proc.returncode == 0, f"asking threadpoolctl under {overlay}: {proc.stderr}"
+        return tuple(json.loads(proc.stdout))
+
+    default = kernel({})
+    if not default:
+        pytest.skip("numpy does not use OpenBLAS here: no kernels to choose between")
+    out, seen = [BlasKernel(f"default ({'/'.join(default)})", {}, _blas_environment({}))], {default}
+    for core, flag in _CORE_TYPES:
+        if flag in flags and len(out) < 3:
+            overlay = {"OPENBLAS_CORETYPE": core}
+            picked = kernel(overlay)
+            if picked not in seen:
+                seen.add(picked)
+                out.append(BlasKernel(f"{core} ({'/'.join(picked)})", overlay, _blas_environment(overlay)))
+    if len(out) < 2:
+        pytest.skip(f"this CPU offers one OpenBLAS kernel only ({default}); nothing to compare")
+    return out

@@ -42,6 +42,19 @@ def step_time(k: int) -> float:
     return float(k) * STEP
 
 
+def libm_env() -> Dict[str, str]:
+    """``GLIBC_TUNABLES`` if this process has it, for the host's environment.
+
+    It can switch glibc's libm to other code for the same function (``hwcaps=-AVX2,-FMA``
+    selects sin, cos, exp and log without fused multiply-adds, which differ from the FMA
+    code in the last bit for some arguments). The FMUs' numbers are the same in every host
+    that runs the same libm code, so the host gets what the test process runs with;
+    unset, the host's environment stays empty.
+    """
+    value = os.environ.get("GLIBC_TUNABLES")
+    return {"GLIBC_TUNABLES": value} if value else {}
+
+
 def child_env() -> Dict[str, str]:
     """The host's environment: empty, unless the development aid is switched on."""
     preload = os.environ.get(PRELOAD_VARIABLE)

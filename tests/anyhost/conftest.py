@@ -39,7 +39,7 @@ from typing import Dict, List
 import pytest
 
 from anyhost_testkit import (COMPONENTS, HOST_SOURCE, LOOP_STEPS, PARAMETER_SET, PRELOAD_VARIABLE, STEP,
-                             ClosedLoop, HostFMU, HostRun, Parameter, child_env)
+                             ClosedLoop, HostFMU, HostRun, Parameter, child_env, libm_env)
 
 
 def pytest_report_header(config):
@@ -77,10 +77,12 @@ def run_host(c_host, tmp_path_factory):
                       "not an empty one (a development aid)")
     cwd = tmp_path_factory.mktemp("c_host_cwd")
 
-    def run(*args, timeout: float = 600.0) -> HostRun:
+    def run(*args, timeout: float = 600.0, extra_env=None) -> HostRun:
+        """``extra_env``: variables added to the (empty) environment, e.g. ``OPENBLAS_CORETYPE``."""
         argv = (str(c_host),) + tuple(str(a) for a in args)
-        proc = subprocess.run(argv, env=dict(env), cwd=cwd, capture_output=True, text=True, timeout=timeout)
-        return HostRun(argv, proc.returncode, proc.stdout, proc.stderr, dict(env))
+        run_env = {**env, **libm_env(), **(extra_env or {})}
+        proc = subprocess.run(argv, env=run_env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+        return HostRun(argv, proc.returncode, proc.stdout, proc.stderr, run_env)
 
     return run
 

@@ -42,13 +42,13 @@ def _vr_list(fmu, names):
     return ",".join(str(fmu.vr(n)) for n in names)
 
 
-def _replay(run_host, fmu, tmp_path, n_steps, input_names=(), inputs=None, parameters=()):
+def _replay(run_host, fmu, tmp_path, n_steps, input_names=(), inputs=None, parameters=(), extra_env=None):
     """Run the host's replay mode; return (HostRun, header, rows)."""
     values = np.zeros((n_steps, 0)) if inputs is None else inputs
     in_csv = write_input_csv(tmp_path / f"{fmu.model_identifier}_in.csv", fmu, input_names, values)
     out_csv = tmp_path / f"{fmu.model_identifier}_out.csv"
     run = run_host("replay", *parameter_args(parameters), *fmu.replay_args, repr(STEP), n_steps, in_csv, out_csv,
-                   _vr_list(fmu, fmu.outputs))
+                   _vr_list(fmu, fmu.outputs), extra_env=extra_env)
     if not out_csv.exists():
         return run, None, None
     header, rows = read_output_csv(out_csv)
@@ -82,6 +82,30 @@ def test_replay_gives_fmpys_numbers_bit_for_bit(component, host_fmus, system_par
     got = rows[:, 1:]
     assert np.array_equal(got, expected), first_differences(got, expected, fmu.outputs) + context
     assert run.returncode == 0, "same numbers, but the process did not end cleanly:" + context
+
+
+@pytest.mark.parametrize("component", ["plant", "controller"], ids=[COMPONENTS["plant"], COMPONENTS["controller"]])
+def test_replay_is_the_same_whichever_blas_kernel_the_host_picks(component, host_fmus, system_parameters,
+                                                                   fmpy_reference, closed_loop, run_host,
+                                                                   blas_kernels, tmp_path):
+    """The same replay with ``OPENBLAS_CORETYPE`` set in the host's environment: fmpy's doubles still.
+
+    The reference is computed in this process, under whatever kernel it picked; each
+    host run forces another one (``blas_kernels`` checks that a child really picks
+    it). The FMUs' stepping and set-up run in their compiled cores and call no BLAS,
+    so the kernel must not show in a single bit.
+    """
+    fmu = host_fmus[component]
+    names, inputs, expected = fmpy_reference(component)
+    n = closed_loop.n_steps
+    for label, overlay, _ in blas_kernels[1:]:
+        run, _, rows = _replay(run_host, fmu, tmp_path, n, names, inputs, system_parameters[component],
+                               extra_env=overlay)
+        context = f"{fmu.model_identifier} in the C host, OpenBLAS kernel {label}:" + run.describe()
+        assert rows is not None and rows.shape == (n, 1 + len(fmu.outputs)), "no complete output file" + context
+        got = rows[:, 1:]
+        assert np.array_equal(got, expected), first_differences(got, expected, fmu.outputs) + context
+        assert run.returncode == 0, context
 
 
 @ALL

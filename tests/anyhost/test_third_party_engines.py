@@ -136,10 +136,11 @@ def _tbb_dir() -> Optional[Path]:
 
 
 def _host_env() -> Dict[str, str]:
-    """The environment of the C programs: empty (unless the directory's development aid is on)."""
-    from anyhost_testkit import child_env
+    """The environment of the C programs: empty (unless the directory's development aid is on),
+    with this process's ``GLIBC_TUNABLES`` if it has one (the libm code it runs, ``libm_env``)."""
+    from anyhost_testkit import child_env, libm_env
 
-    return dict(child_env())
+    return {**child_env(), **libm_env()}
 
 
 # --------------------------------------------------------------------------- building and running

@@ -4,9 +4,16 @@
 the Python controller, plant or both by the native (C) FMUs; ``ssp/vendor_controller.ssd``
 uses a controller with a vendor's names and units (``LADRCVendor``: ``y[i]`` in, ``u[i]``
 out in mN), wired by the SSD's connectors and LinearTransformations. Our master runs each
-with no code change, and each gives the Python system's numbers: the paper's Fig. 7 (sine
-at the resonance) and Fig. 8 (shock) scenarios to 1e-12 relative. The native plant is
-nonlinear, so it is compared with the Python plant in nonlinear mode.
+with no code change, and each gives the Python system's numbers in the paper's Fig. 7 (sine
+at the resonance) and Fig. 8 (shock) scenarios. The native plant is nonlinear, so it is
+compared with the Python plant in nonlinear mode.
+
+The Python FMUs step in the same compiled C as their native twins (the plant core and
+the LADRC core, with the decoupling matrix from the plant core), so the native variants
+give the Python system's doubles bit for bit. The vendor-style controller is the same C
+law behind a unit conversion: its force goes out in mN and comes back through the SSD's
+factor 1e-3, two roundings per value and step that the closed loop carries on (measured
+up to 3e-15 of each group's largest magnitude); it is held to 1e-14.
 """
 from __future__ import annotations
 
@@ -31,6 +38,8 @@ VARIANTS = {
     "native.ssd": {"plant.solver.mode": "nonlinear"},
     "vendor_controller.ssd": {},
 }
+#: the vendor-style controller's agreement, relative to each group's largest magnitude (see above)
+VENDOR_RTOL = 1e-14
 #: the vendor-style controller's names for ours, and the factor from its unit to ours (mN -> N)
 VENDOR = {**{f"controller.leg.force[{i}]": (f"controller.u[{i}]", 1e-3) for i in range(1, 7)},
           **{f"controller.estimate.{q}[{i}]": (f"controller.estimate.{q}[{i}]", 1.0)
@@ -70,8 +79,13 @@ def test_the_variant_gives_the_python_systems_numbers(build_dir, variant, scenar
     python = _run(build_dir, None, parameter_set, stop_time, VARIANTS[variant])
     native = _run(build_dir, variant, parameter_set, stop_time)
     assert len(native["time"]) == len(python["time"]) == round(stop_time / 5e-4) + 1
-    worst = _worst(python, native)
-    assert max(worst.values()) <= 1e-12, worst
+    if variant == "vendor_controller.ssd":
+        worst = _worst(python, native)
+        assert max(worst.values()) <= VENDOR_RTOL, worst
+        return
+    differ = [n for n in POSE + FORCE + ESTIMATE if not np.array_equal(python[n], native[n])]
+    assert not differ, (f"{variant}: {len(differ)} signals differ from the Python system's, e.g. {differ[:4]}; "
+                        f"largest relative difference per group {_worst(python, native)}")
 
 
 def test_the_variants_differ_from_the_default_in_component_sources_alone():
