@@ -366,6 +366,19 @@ class Platform:
         """Copy with the payload's mass and inertia scaled (model error studies)."""
         return replace(self, payload=self.payload.scaled(mass_scale, inertia_scale))
 
+    def with_massless_legs(self) -> "Platform":
+        """Copy whose legs have no mass and no inertia (springs and dampers only).
+
+        The textbook isolator: the payload alone carries inertia, so base motion reaches
+        it through the springs and dampers only and the transmissibility keeps falling
+        above the modes (20 dB per decade above ``k/c``, where the dampers carry it).
+        Comparing it with the platform itself shows what the legs' inertia does
+        (``cosim.experiments.passive``).
+        """
+        z = np.zeros(2)
+        legs = replace(self.legs, upper_mass=0.0, lower_mass=0.0, upper_inertia=z, lower_inertia=z)
+        return replace(self, legs=legs)
+
     def to_dict(self) -> dict:
         """Every parameter as plain JSON-able values (SI units), keyed as in INTERFACE.md."""
         g, pl, lg = self.geometry, self.payload, self.legs
