@@ -81,10 +81,14 @@ class AnalyticSystem:
     plant : Platform
     h : float
         Communication step [s].
+    model : Platform, optional
+        The controllers' model of the plant (their decoupling matrix ``B``) where a loop
+        is not given one; default ``plant`` (the controller knows the plant exactly).
     """
 
-    def __init__(self, plant: Platform, h: float = 5e-4):
+    def __init__(self, plant: Platform, h: float = 5e-4, model: Optional[Platform] = None):
         self.plant = plant
+        self.model = plant if model is None else model
         self.h = h
         self.lin = linearize(Dynamics(plant))
         W = DiscreteLinearPlant(self.lin, h).W
@@ -101,7 +105,7 @@ class AnalyticSystem:
             raise ValueError(f"scheme must be one of {', '.join(SCHEME_DELAY)}, not {scheme!r}") from None
         if controller is None:
             return DiscreteLoop(self.Ap, self.Bp[:, 6:], self.Cp, np.zeros((6, 36)), self.h, False)
-        B = decoupling_matrix(model or self.plant, mass_scale, inertia_scale)
+        B = decoupling_matrix(model or self.model, mass_scale, inertia_scale)
         ctrl = mimo_controller(controller.replace(h=self.h), B)
         A, Bcl, C, D = close_loop((self.Ap, self.Bp, self.Cp, np.zeros((6, 42))), ctrl, delay=delay)
         # close_loop orders the inputs [r, w]; put the exogenous plant inputs first
@@ -122,7 +126,7 @@ class AnalyticSystem:
         lin = self.lin
         cols = [INPUT_SLICES[n].start + axis for n in ("base_pose", "base_velocity", "base_acceleration")]
         Bp = np.hstack([lin.B[:, :6], lin.B[:, cols]])
-        ctrl = mimo_controller_continuous(controller, decoupling_matrix(self.plant))
+        ctrl = mimo_controller_continuous(controller, decoupling_matrix(self.model))
         A, B, C, D = close_loop((lin.A, Bp, lin.C[:6], np.zeros((6, 9))), ctrl, delay=0)
         out = np.empty((6, w.size), dtype=complex)
         eye = np.eye(A.shape[0])
@@ -138,7 +142,7 @@ class AnalyticSystem:
         """Poles of the continuous-time loop (the paper's design model, no sampling) [1/s]."""
         from stewart_ladrc.analysis import mimo_controller_continuous
 
-        B = decoupling_matrix(model or self.plant, mass_scale, inertia_scale)
+        B = decoupling_matrix(model or self.model, mass_scale, inertia_scale)
         ctrl = mimo_controller_continuous(controller, B)
         lin = self.lin
         plant = (lin.A, lin.B[:, :12], lin.C[:6], np.zeros((6, 12)))  # inputs [force, wrench], output pose

@@ -50,7 +50,9 @@ def add_reproduce(sub) -> argparse.ArgumentParser:
         description=("Re-create every result of the paper's section 4 by co-simulating the FMUs: the Fig. 6 "
                      "transmissibilities (stepped sine, checked against the analytic discrete loop), the Fig. 7 sine "
                      "and Fig. 8 shock responses (with a study of the pulse's edge model), the Fig. 9 model errors "
-                     "with stability, and the stability boundary. Writes DIR/report.md (the table 'paper's claim | "
+                     "with stability, and the stability boundary. --set plant.NAME=VALUE (or controller.model.NAME) "
+                     "changes the plant (or the controller's model of it) in every run, and the analytic predictions "
+                     "and the report's numbers with it. Writes DIR/report.md (the table 'paper's claim | "
                      "our result | agrees? | why not'), DIR/results.json and DIR/fig6.png ... fig9.png. Uses both "
                      "cores by default (Dask)."),
         epilog="example:\n  stewart-cosim reproduce --out results\n  stewart-cosim reproduce --out quick --points 9 --serial",
@@ -70,15 +72,23 @@ def add_reproduce(sub) -> argparse.ArgumentParser:
 def _reproduce(args) -> int:
     from .reproduce import Settings, reproduce
 
-    if args.parameter_set or args.set:
-        print("note: reproduce runs the paper's parameter sets; --parameter-set/--set are not applied", file=sys.stderr)
+    from .reproduce import START_VALUE_PREFIXES
+
+    if args.parameter_set:
+        print("note: reproduce runs the paper's parameter sets; --parameter-set is not applied", file=sys.stderr)
     t0 = time.perf_counter()
-    runnable, _ = _system(args)
+    runnable, start_values = _system(args)
+    bad = sorted(n for n in start_values if not n.startswith(START_VALUE_PREFIXES))
+    if bad:
+        print(f"error: reproduce --set takes the plant's parameters and the controller's model "
+              f"({', '.join(p + '*' for p in START_VALUE_PREFIXES)}), not {', '.join(bad)}: the tunings, "
+              "excitations and model errors are the paper's parameter sets", file=sys.stderr)
+        return 2
     prelude = {"build (if needed) and pack FMUs": time.perf_counter() - t0}
     res = reproduce(args.out, runnable.path, Settings(points=args.points, cluster=_cluster(args),
                                                      nonlinear_check=not args.no_nonlinear_check,
                                                      progress=not args.no_progress and sys.stderr.isatty(),
-                                                     prelude_timing=prelude))
+                                                     prelude_timing=prelude, start_values=start_values))
     out = Path(args.out)
     print("paper's claim | our result | agrees?")
     for r in res["claims"]:
@@ -211,6 +221,9 @@ def add_regress(sub) -> argparse.ArgumentParser:
     p.add_argument("--scenario", action="append", choices=list(SCENARIOS), help="run only these (repeatable)")
     p.add_argument("--junit", metavar="FILE", help="write a JUnit XML report")
     p.add_argument("--update", action="store_true", help="regenerate the references instead of comparing")
+    p.add_argument("--allow-uncommitted", action="store_true",
+                   help="with --update in a clone: write references from a tree with uncommitted changes (their "
+                        "README then names the commit '+changes', a tree nobody can check out)")
     p.add_argument("--rtol", type=float, help="band: fraction of each reference signal's range (time series)")
     p.add_argument("--atol", type=float, help="band: absolute half-width (dB and deg for the Fig. 6 scenario)")
     p.add_argument("--dx", type=int, help="band: time slack in samples")
@@ -229,6 +242,12 @@ def _regress(args) -> int:
               "--reference DIR for a folder of your own, or regenerate them in a clone (`pip install -e .`)",
               file=sys.stderr)
         return 2
+    commit = _git_commit() if args.update else None
+    if args.update and commit and commit.endswith("+changes") and not args.allow_uncommitted:
+        print(f"refusing --update: the clone has uncommitted changes ({commit}), so the references would come "
+              "from a tree that no commit holds. Commit (or stash) first, then regenerate, then commit the "
+              "references; --allow-uncommitted writes them anyway", file=sys.stderr)
+        return 2
     runnable, start_values = _system(args)
     names = args.scenario or list(regress.SCENARIOS)
     cluster = _cluster(args)
@@ -237,7 +256,7 @@ def _regress(args) -> int:
             print("refusing --update with --set/--parameter-set: references describe the system as packaged",
                   file=sys.stderr)
             return 2
-        paths = regress.update_references(runnable.path, args.reference, names, commit=_git_commit(), cluster=cluster)
+        paths = regress.update_references(runnable.path, args.reference, names, commit=commit, cluster=cluster)
         for p in paths:
             print(f"wrote {p}")
         print(f"wrote {Path(args.reference) / 'README.md'}")

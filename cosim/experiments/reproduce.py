@@ -25,6 +25,7 @@ from ..analysis import FRFPoint, _SineJob, parallel_map
 from ..metrics import fit_sine, peak, settling_time
 from ..tree import FROM_CLONE, TREE_ROOT
 from .analytic import AnalyticSystem
+from .passive import passive_facts
 from .paper import BASE_X, COMMANDS, FIG6, FIG7, FIG8, FIG8_EDGES, FIG8_FINE_STEP, FIG8_FINE_STOP, FIG9, FORCES, \
     PAYLOAD_X, TUNINGS, Curve, fig6_frequencies
 
@@ -46,6 +47,15 @@ class Settings:
     progress: bool = True
     #: seconds spent before :func:`reproduce` was called (e.g. building the FMUs), for the timing table
     prelude_timing: Dict[str, float] = field(default_factory=dict)
+    #: ``{"plant.NAME": value}`` (plant parameters, or the controller's ``controller.model.*``)
+    #: applied to every run after the paper's parameter sets; the analytic predictions and the
+    #: report's numbers use the plant and controller model they give
+    start_values: Dict[str, Any] = field(default_factory=dict)
+
+
+#: the only start values a reproduction takes: the plant's parameters and the controller's
+#: model of it (the tunings, excitations and model errors are the paper's)
+START_VALUE_PREFIXES = ("plant.", "controller.model.")
 
 
 # --------------------------------------------------------------------------- tasks (run on workers)
@@ -160,16 +170,22 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     timing: Dict[str, float] = dict(s.prelude_timing)
     t_all = time.perf_counter() - sum(s.prelude_timing.values())
 
+    bad = sorted(n for n in s.start_values if not n.startswith(START_VALUE_PREFIXES))
+    if bad:
+        raise ValueError(f"reproduce takes start values of the plant and of the controller's model only "
+                         f"({', '.join(p + '*' for p in START_VALUE_PREFIXES)}), not {', '.join(bad)}: the "
+                         "tunings, excitations and model errors are the paper's parameter sets")
     if ssp is None:
         t = time.perf_counter()
         ssp = default_ssp()
         timing["build and pack FMUs"] = time.perf_counter() - t
     ssp = str(ssp)
+    common = dict(s.start_values)
 
     # ---------------- analytic predictions (cheap, serial)
     t = time.perf_counter()
-    plant = Platform.from_calibration()
-    analytic = AnalyticSystem(plant)
+    plant, model, models_from = _system_models(ssp, common)
+    analytic = AnalyticSystem(plant, model=model)
     w_dense = np.geomspace(1.0, 1000.0, 400)
     dense = {}
     loops = {}
@@ -188,31 +204,33 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     w = fig6_frequencies(s.points)
     tasks: List[_Task] = []
     for c in FIG6:
-        tasks += [_Task("sine", ("fig6", c.name, i), ssp, c.parameter_sets, {}, float(x), s.amplitude) for i, x in enumerate(w)]
+        tasks += [_Task("sine", ("fig6", c.name, i), ssp, c.parameter_sets, common, float(x), s.amplitude)
+                  for i, x in enumerate(w)]
     for c in FIG9[1:]:
         if loops[c.name].stable:
-            tasks += [_Task("sine", ("fig9", c.name, i), ssp, c.parameter_sets, {}, float(x), s.amplitude)
+            tasks += [_Task("sine", ("fig9", c.name, i), ssp, c.parameter_sets, common, float(x), s.amplitude)
                       for i, x in enumerate(w)]
     out_vars = (BASE_X, PAYLOAD_X) + tuple(FORCES) + tuple(COMMANDS)
     for fig, runs in (("fig7", FIG7), ("fig8", FIG8)):
         for case, r in runs.items():
-            tasks.append(_Task("time", (fig, case), ssp, r.parameter_sets, dict(r.start_values), stop_time=r.stop_time,
-                               output=out_vars))
+            tasks.append(_Task("time", (fig, case), ssp, r.parameter_sets, {**common, **r.start_values},
+                               stop_time=r.stop_time, output=out_vars))
     for E in FIG8_EDGES:
         for case, r in FIG8.items():
             tasks.append(_Task("time", ("fig8_edge", case, E), ssp, r.parameter_sets,
-                               {"excitation.pulse.edge": E, "controller.sample_period": FIG8_FINE_STEP},
+                               {**common, "excitation.pulse.edge": E, "controller.sample_period": FIG8_FINE_STEP},
                                stop_time=FIG8_FINE_STOP[case], output=out_vars, step_size=FIG8_FINE_STEP))
     # Fig. 9, x5: does the co-simulation agree that it is unstable? A short shock run.
-    tasks.append(_Task("time", ("fig9_run", "x5"), ssp, ("ladrc_500_500", "model_x5", "shock"), {}, stop_time=0.6,
-                       output=out_vars))
-    tasks.append(_Task("time", ("fig9_run", "x0.2"), ssp, ("ladrc_500_500", "model_x0.2", "shock"), {}, stop_time=0.6,
-                       output=out_vars))
+    tasks.append(_Task("time", ("fig9_run", "x5"), ssp, ("ladrc_500_500", "model_x5", "shock"), common,
+                       stop_time=0.6, output=out_vars))
+    tasks.append(_Task("time", ("fig9_run", "x0.2"), ssp, ("ladrc_500_500", "model_x0.2", "shock"), common,
+                       stop_time=0.6, output=out_vars))
     if s.nonlinear_check:
         for fig, runs in (("fig7", FIG7), ("fig8", FIG8)):
             r = runs["closed"]
             tasks.append(_Task("time", (fig + "_nonlinear", "closed"), ssp, r.parameter_sets,
-                               {"plant.solver.mode": "nonlinear"}, stop_time=r.stop_time if fig == "fig8" else 1.0,
+                               {**common, "plant.solver.mode": "nonlinear"},
+                               stop_time=r.stop_time if fig == "fig8" else 1.0,
                                output=out_vars))
     # longest first, for a balanced pool
     def cost(k):  # rough seconds of work, to start the longest first
@@ -239,7 +257,9 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     res: Dict[str, Any] = {"provenance": {
         "version": __version__, "commit": _git_commit(), "ssp": ssp, "python": _platform.python_version(),
         "machine": _platform.platform(),
-        "settings": {"points": s.points, "amplitude_m": s.amplitude, "cluster": str(s.cluster)}}}
+        "settings": {"points": s.points, "amplitude_m": s.amplitude, "cluster": str(s.cluster),
+                     "start_values": common},
+        "models": models_from}}
     fig6 = {"curves": {}}
     crosscheck = {}
     for c in FIG6:
@@ -262,6 +282,8 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     res["fig6"]["passive_peaks"] = _refined_peaks(loops["passive"], w_dense, dense["passive"])
     res["continuous_above_300"] = {n: {"max_dB_vs_passive": float(np.max(_db(v) - _db(continuous_hf["passive"])))}
                                    for n, v in continuous_hf.items() if n != "passive"}
+    res["passive"] = passive_facts(plant)
+    res["vs_passive"] = _vs_passive(loops, dense, w_dense)
     res["claims"] = _claims(res, dense, w_dense)
     timing["analysis"] = time.perf_counter() - t
 
@@ -277,6 +299,89 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     (out / "report.md").write_text(report, encoding="utf-8")
     (out / "report.html").write_text(_html(report), encoding="utf-8")
     return res
+
+
+def _vs_passive(loops, dense, w_dense) -> dict:
+    """Each tuning against the passive platform (analytic discrete loops, base x to payload x).
+
+    Per tuning: the attenuation at 1 and 60.6 rad/s [dB], the largest difference from
+    the passive curve below and from 300 rad/s [dB] (on the dense grid), and the
+    frequencies where the closed-loop curve crosses the passive one (each refined by
+    bisection on the analytic loops to 1e-6 relative).
+    """
+    def gap(name, w):
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        return _db(loops[name].base_response(w)[0]) - _db(loops["passive"].base_response(w)[0])
+
+    pd = _db(dense["passive"])
+    low = w_dense < 300.0
+    out = {}
+    for c in FIG6:
+        n = c.name
+        if c.controller is None or dense.get(n) is None:
+            continue
+        d = _db(dense[n]) - pd
+        crossings = []
+        for i in np.nonzero(np.sign(d[:-1]) * np.sign(d[1:]) < 0)[0]:
+            a, b = float(w_dense[i]), float(w_dense[i + 1])
+            ga = float(gap(n, a)[0])
+            while b / a > 1.0 + 1e-6:
+                m = math.sqrt(a * b)
+                gm = float(gap(n, m)[0])
+                if (gm > 0) == (ga > 0):
+                    a, ga = m, gm
+                else:
+                    b = m
+            crossings.append(math.sqrt(a * b))
+        out[n] = {"attenuation_dB_at_1_rad_s": float(-_db(loops[n].base_response(np.array([1.0]))[0])[0]),
+                  "attenuation_dB_at_60.6_rad_s": float(-_db(loops[n].base_response(np.array([60.6]))[0])[0]),
+                  "max_dB_vs_passive_below_300_rad_s": float(d[low].max()),
+                  "max_dB_vs_passive_from_300_rad_s": float(d[~low].max()),
+                  "min_dB_vs_passive_from_300_rad_s": float(d[~low].min()),
+                  "crosses_passive_at_rad_s": crossings}
+    return out
+
+
+def _system_models(ssp: str, start_values: Mapping[str, Any]):
+    """The plant the system runs and the controller's model of it, read from its components.
+
+    Returns ``(plant, model, how)``: the plant's platform parameters (``plant.*``) and
+    the controller's (``controller.model.*``, the rest of its platform taken from the
+    plant) as the system sets them up with ``start_values``. A system whose components
+    lack them (a vendor's plant or controller) gets the calibrated platform, and ``how``
+    says so.
+    """
+    from stewart_model import Platform
+    from stewart_model.parameter_table import INERTIA_PARAMETERS, PLATFORM_PARAMETERS, platform_from_values
+
+    from ..errors import UnknownVariableError
+    from ..master import Simulation
+
+    calibrated = Platform.from_calibration()
+    with Simulation(ssp, start_values=dict(start_values), record=False) as sim:
+        def read(prefix, specs):
+            try:
+                return {p.name: np.array([sim.get_value(prefix + n) for n in p.scalar_names()], dtype=float)
+                        .reshape(p.shape) for p in specs}
+            except UnknownVariableError as e:
+                return e
+
+        plant_values = read("plant.", PLATFORM_PARAMETERS)
+        model_values = read("controller.model.", INERTIA_PARAMETERS)
+    how = []
+    if isinstance(plant_values, Exception):
+        plant = calibrated
+        how.append(f"plant: the calibrated platform (the system's plant has no platform parameters: {plant_values})")
+    else:
+        plant = platform_from_values(plant_values)
+        how.append("plant: the platform parameters of the system's plant")
+    if isinstance(model_values, Exception):
+        model = plant
+        how.append(f"controller model: the plant (the system's controller has no model parameters: {model_values})")
+    else:
+        model = platform_from_values(model_values, defaults=plant)
+        how.append("controller model: the controller's model.* parameters")
+    return plant, model, "; ".join(how)
 
 
 def _json_default(o):
@@ -370,15 +475,26 @@ def _fig7(by_key, nonlinear) -> dict:
     return d
 
 
-def _shock_metrics(run, settle=True) -> dict:
+def _shock_metrics(run, settle=True, edge=None) -> dict:
+    """Peaks, settling and forces of a shock run; with ``edge`` [s] also the payload's
+    excursion while the pulse lasts (from 0.1 s - edge to 0.101 s + edge): its signed
+    extreme and that over the base's peak displacement."""
     t, x = run["time"], run[PAYLOAD_X]
     after = t >= 0.1
     pk = peak(x[after])
     st = settling_time(t, x, band=0.02, final=0.0, reference=pk, start=0.1) if settle else None
     f, cmd, sat = _forces(run)
     later = t >= 0.1 + 5e-3  # the ringing after the pulse (1 ms) is over
-    return {"peak_m": pk, "peak_after_pulse_m": peak(x[later]) if later.any() else None, "settling_2pct_s": st,
-            "peak_force_N": f, "peak_command_N": cmd, "limit_active": sat}
+    out = {"peak_m": pk, "peak_after_pulse_m": peak(x[later]) if later.any() else None, "settling_2pct_s": st,
+           "peak_force_N": f, "peak_command_N": cmd, "limit_active": sat}
+    if edge is not None:
+        during = (t >= 0.1 - edge) & (t <= 0.101 + edge)
+        k = int(np.argmax(np.abs(x[during])))
+        extreme = float(x[during][k])
+        base = float(np.max(np.abs(run[BASE_X])))
+        out["during_pulse_extreme_m"] = extreme
+        out["during_pulse_over_base_peak"] = extreme / base
+    return out
 
 
 def _fig8(by_key, nonlinear) -> dict:
@@ -392,8 +508,8 @@ def _fig8(by_key, nonlinear) -> dict:
                   "velocity and acceleration reported as 0",
          "edge_study_step_s": FIG8_FINE_STEP, "edges": {}}
     for E in FIG8_EDGES:
-        oo = _shock_metrics(by_key[("fig8_edge", "open", E)], settle=False)
-        cc = _shock_metrics(by_key[("fig8_edge", "closed", E)])
+        oo = _shock_metrics(by_key[("fig8_edge", "open", E)], settle=False, edge=E)
+        cc = _shock_metrics(by_key[("fig8_edge", "closed", E)], edge=E)
         d["edges"][f"{E * 1e3:g} ms"] = {"edge_s": E, "open": oo, "closed": cc,
                                           "peak_ratio_closed_over_open": cc["peak_m"] / oo["peak_m"]}
     if nonlinear:
@@ -450,14 +566,13 @@ def _claims(res, dense, w_dense) -> List[dict]:
     mx = max(p["mag_dB"] for p in pks)
     row("Open-loop maximum 24.6 dB", f"{mx:.2f} dB", "yes" if abs(mx - 24.6) < 0.3 else "no", "calibrated to it")
     # attenuation below 300 rad/s
-    sel = w_dense < 300
     txt, ok = [], True
     for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
-        diff = _db(dense[n])[sel] - pd[sel]
-        worst = float(diff.max())
-        above = w_dense[sel][diff > 0]
+        v = res["vs_passive"][n]
+        worst = v["max_dB_vs_passive_below_300_rad_s"]
+        up = [x for x in v["crosses_passive_at_rad_s"] if x < 300.0]
         ok &= worst < 0
-        txt.append(f"{n}: max {worst:+.1f} dB vs passive" + (f" (above passive from {above.min():.0f} rad/s)" if above.size else ""))
+        txt.append(f"{n}: max {worst:+.1f} dB vs passive" + (f" (above passive from {up[0]:.0f} rad/s)" if up else ""))
     row("Below 300 rad/s the amplification is attenuated significantly", "; ".join(txt), "yes" if ok else "partly",
         "" if ok else "a closed loop with a low observer bandwidth rises above the passive curve below 300 rad/s")
     # about 30 dB at low frequency
@@ -481,13 +596,20 @@ def _claims(res, dense, w_dense) -> List[dict]:
         "above the disturbance-rejection bandwidth the loop's sensitivity exceeds 1 (the waterbed effect): the "
         "controllers with w_o = 500 rad/s amplify there. Not a sampling effect: the continuous-time design gives "
         + ", ".join(f"{n} up to {v['max_dB_vs_passive']:+.1f} dB" for n, v in cont.items()) + " vs passive. "
-        f"The passive curve itself levels off at {passive_hf:.1f} dB (the stators' inertia couples base acceleration "
-        "into the payload), not the low-pass roll-off the paper describes")
+        f"The passive curve itself levels off at {res['passive']['plateau_dB']:.1f} dB ({passive_hf:.1f} dB at "
+        "1000 rad/s: the legs' inertia couples base acceleration into the payload), not the low-pass roll-off the "
+        "paper describes")
+    pf = res["passive"]
+    ml = pf["massless_legs"]["transmissibility_dB"]
     row("The passive structure is a low-pass system (attenuates high frequencies)",
         f"passive transmissibility {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
-        "partly", "with Table 1's leg masses (1.16 kg stators against an 8.14 kg payload) base acceleration couples "
-                  "through the legs' inertia: the curve flattens near -10.6 dB instead of falling 40 dB/decade "
-                  "(massless legs: -35 dB at 1000 rad/s); confirmed against MuJoCo with a moving base")
+        "partly", f"with the leg masses ({pf['leg_mass_kg']['lower']:.3g} kg stators, {pf['leg_mass_kg']['upper']:.3g} kg "
+                  f"movers against a {pf['payload_mass_kg']:.3g} kg payload) base acceleration couples through the legs' "
+                  f"inertia: the curve levels off at {pf['plateau_dB']:.1f} dB (its limit at infinite frequency, "
+                  f"{pf['plateau']:+.3f} times the base motion) instead of falling with frequency; the same "
+                  f"platform with massless legs gives {ml['300']:.1f}, {ml['1000']:.1f} and {ml['3000']:.1f} dB at "
+                  f"300, 1000 and 3000 rad/s (20 dB per decade above k/c = {pf['damper_corner_rad_s']:.0f} rad/s, "
+                  "where the dampers carry the base motion)")
     # resonance peaks disappear
     txt, ok = [], True
     for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
@@ -506,17 +628,19 @@ def _claims(res, dense, w_dense) -> List[dict]:
         f"{'active' if f7['limit_active'] else 'not reached'}", a7,
         "" if a7 == "yes" else
         f"the ratio is the closed-loop transmissibility at 60.6 rad/s ({-20 * math.log10(f7['closed_amplitude_m'] / 1e-4):.1f} dB "
-        "below the base) over the calibrated open-loop peak (24.6 dB): with the paper's own tuning and the physics "
+        f"below the base) over the calibrated open-loop peak ({mx:.1f} dB): with the paper's own tuning and the physics "
         "of Table 1 it is 1/" f"{1 / r7:.0f}, not 1/1000")
     f8 = res["fig8"]
     so, sc = f8["open_settling_s"], f8["closed_settling_s"]
     a8 = "yes" if _agreement(so, 3.0) == "yes" and _agreement(sc, 0.05) == "yes" else \
         ("partly" if "no" not in (_agreement(so, 3.0), _agreement(sc, 0.05)) else "no")
-    sigma_band = math.exp(-1.88 * 3.0)
+    xm = res["passive"]["x_mode"]
+    sigma_band = math.exp(-xm["decay_1_per_s"] * 3.0)
     row("Fig. 8: settling from 3 s to 0.05 s", f"{so:.2f} s open, {sc:.3f} s closed (2 % of the peak)", a8,
         "" if a8 == "yes" else
         "the settling time depends on the band chosen, which the paper does not give: the open loop decays with the "
-        f"x mode (zeta = 0.031 at 60.7 rad/s, 1.88 1/s), so 3 s corresponds to a band of {sigma_band:.1%} of the "
+        f"x mode (zeta = {xm['zeta']:.3f} at {xm['w_rad_s']:.1f} rad/s, decay rate {xm['decay_1_per_s']:.2f} 1/s), "
+        f"so 3 s corresponds to a band of {sigma_band:.1%} of the "
         "peak; the closed loop settles faster than claimed")
     r8 = f8["peak_ratio_closed_over_open"]
     smooth = [d for d in f8["edges"].values() if d["edge_s"] > 0]
@@ -701,6 +825,12 @@ def _fmt(x, unit="", digits=3):
     return f"{x:.{digits}g}{(' ' + unit) if unit else ''}"
 
 
+def _span(values, scale: float, spec: str) -> str:
+    """``"a to b"`` of the scaled values as ``spec`` formats them, or one number where both read the same."""
+    lo, hi = (format(v * scale, spec) for v in (min(values), max(values)))
+    return lo if lo == hi else f"{lo} to {hi}"
+
+
 def _report(res) -> str:
     L = []
     p = res["provenance"]
@@ -709,7 +839,14 @@ def _report(res) -> str:
              f"System: `{p['ssp']}`. Every curve point and time history below is a co-simulation of the FMUs "
              "through our master at 2 kHz (Gauss-Seidel, plant then controller, the excitation last); lines in the "
              "figures are the analytic discrete loop (the linearised plant with the same holds, closed with the "
-             "exact discrete LADRC).\n")
+             "exact discrete LADRC). The analytic loop uses the same exact discretisation of the linearised plant "
+             "(`DiscreteLinearPlant`) that the plant FMU steps with, so the cross-check below tests the master, the "
+             "coupling and the controller, not the plant; the plant's discretisation has its own check against an "
+             "ODE solver (`tests/unit/test_linearize.py`) and the plant model against MuJoCo "
+             "(`tests/independent`).\n")
+    L.append(f"Plant and controller model: {p.get('models', 'the calibrated platform')}"
+             + (f", with {', '.join(f'{k} = {v}' for k, v in p['settings']['start_values'].items())}"
+                if p.get("settings", {}).get("start_values") else "") + ".\n")
     L.append("## Paper's claims\n")
     L.append("| paper's claim | our result | agrees? | why not |")
     L.append("|---|---|---|---|")
@@ -769,11 +906,18 @@ def _report(res) -> str:
                  f"{d['closed']['peak_m']:.4e} | {d['closed']['peak_after_pulse_m']:.4e} | "
                  f"1/{1 / d['peak_ratio_closed_over_open']:.1f} | {_fmt(d['closed']['settling_2pct_s'])} | "
                  f"{d['closed']['peak_force_N']:.1f} | {'active' if d['closed']['limit_active'] else 'no'} |")
-    L.append("\nWith resolved edges the base acceleration during the edges is of order 1e5 m/s2, and the legs' "
-             "inertia (the coupling that flattens the passive transmissibility at -10.6 dB, in antiphase) moves the "
-             "payload by about -0.3 times the base displacement while the pulse lasts: a 0.3 mm excursion within "
-             "the millisecond of the pulse, which no controller limited to 50 N per leg can prevent. What differs "
-             "between open and closed loop is the ringing afterwards (columns 'after 0.105 s').\n")
+    during = [d[loop]["during_pulse_over_base_peak"] for d in f8["edges"].values() if d["edge_s"] > 0
+              for loop in ("open", "closed")]
+    extreme = [abs(d[loop]["during_pulse_extreme_m"]) for d in f8["edges"].values() if d["edge_s"] > 0
+               for loop in ("open", "closed")]
+    if during:
+        L.append(f"\nWith resolved edges the legs' inertia (the coupling that levels the passive transmissibility "
+                 f"off at {res['passive']['plateau_dB']:.1f} dB, {res['passive']['plateau']:+.3f} times the base "
+                 f"motion) moves the payload by {_span(during, 1.0, '+.3f')} times the base's peak "
+                 f"displacement while the pulse lasts, open and closed loop alike: a {_span(extreme, 1e3, '.2f')} mm "
+                 "excursion within the millisecond of the pulse, which no controller "
+                 "limited to 50 N per leg can prevent. What differs between open and closed loop is the ringing "
+                 "afterwards (columns 'after 0.105 s').\n")
     f9 = res["fig9"]
     L.append("## Fig. 9: model error in B (w_o = w_c = 500)\n")
     L.append("![Fig. 9](fig9.png)\n")

@@ -50,3 +50,66 @@ def test_reports_what_the_physics_gives(reproduced):
     b = r["stability_boundary"]["ladrc_500_500"]
     assert 3.0 < b["largest_stable_scale"] < 5.0  # so the paper's x5 is outside: unstable
     assert all(c["max_abs_dB"] < 0.01 for c in r["crosscheck"].values())
+
+
+def test_the_headline_numbers_as_the_readme_states_them(reproduced):
+    """README.md's "What the reproduction finds", each number at the precision it is written with."""
+    _, r = reproduced
+    assert f"{1 / r['fig7']['ratio_closed_over_open']:.0f}" == "695"
+    assert f"{1 / r['fig8']['peak_ratio_closed_over_open']:.1f}" == "7.5"
+    b = r["stability_boundary"]["ladrc_500_500"]
+    assert (f"{b['smallest_stable_scale']:.2f}", f"{b['largest_stable_scale']:.1f}") == ("0.18", "3.6")
+    v = r["vs_passive"]["ladrc_500_500"]
+    assert f"{v['attenuation_dB_at_1_rad_s']:.1f}" == "69.5"
+    assert f"{v['attenuation_dB_at_60.6_rad_s']:.1f}" == "32.2"
+    assert f"{v['max_dB_vs_passive_from_300_rad_s']:.1f}" == "5.9"
+    assert [f"{x:.0f}" for x in v["crosses_passive_at_rad_s"]] == ["328"]
+    v = r["vs_passive"]["ladrc_100_100"]
+    assert [f"{x:.0f}" for x in v["crosses_passive_at_rad_s"]] == ["86", "106", "140"]
+    assert v["min_dB_vs_passive_from_300_rad_s"] > 0  # above the passive curve from 140 rad/s on
+    assert f"{r['passive']['plateau_dB']:.1f}" == "-10.6"
+    smooth = [d for d in r["fig8"]["edges"].values() if d["edge_s"] > 0]
+    assert len(smooth) == 2
+    assert {f"{abs(d[loop]['during_pulse_extreme_m']) * 1e3:.2f}" for d in smooth for loop in ("open", "closed")} \
+        == {"0.29"}
+
+
+@pytest.fixture(scope="module")
+def lighter_stators(default_ssp, tmp_path_factory):
+    """The same reproduction with the stators at half their mass (``--set plant.leg.lower.mass=0.58``)."""
+    out = tmp_path_factory.mktemp("reproduce_light")
+    code = main(["reproduce", str(default_ssp), "--out", str(out), "--points", "4", "--serial", "--no-nonlinear-check",
+                 "--no-progress", "--set", "plant.leg.lower.mass=0.58"])
+    assert code == 0
+    return out, json.loads((out / "results.json").read_text())
+
+
+def test_a_lighter_stator_moves_the_reports_numbers(reproduced, lighter_stators):
+    """The report's physics numbers come from the model it runs: half the stator mass, other numbers."""
+    (out0, r0), (out1, r1) = reproduced, lighter_stators
+    assert r1["provenance"]["settings"]["start_values"] == {"plant.leg.lower.mass": "0.58"}  # as given
+    assert r1["passive"]["leg_mass_kg"]["lower"] == 0.58 and r0["passive"]["leg_mass_kg"]["lower"] == 1.16
+    assert r1["passive"]["plateau_dB"] < r0["passive"]["plateau_dB"] - 1.0
+    assert r1["passive"]["x_mode"]["w_rad_s"] > r0["passive"]["x_mode"]["w_rad_s"]
+    assert r1["passive"]["massless_legs"] == r0["passive"]["massless_legs"]
+    report0, report1 = ((o / "report.md").read_text() for o in (out0, out1))
+    for r, report in ((r0, report0), (r1, report1)):
+        p = r["passive"]
+        assert f"levels off at {p['plateau_dB']:.1f} dB" in report
+        assert f"zeta = {p['x_mode']['zeta']:.3f} at {p['x_mode']['w_rad_s']:.1f} rad/s" in report
+        assert f"({p['leg_mass_kg']['lower']:.3g} kg stators" in report
+    assert f"levels off at {r0['passive']['plateau_dB']:.1f} dB" not in report1
+    # the co-simulation ran the lighter plant too: the analytic loops still agree with it
+    assert all(c["max_abs_dB"] < 0.01 for c in r1["crosscheck"].values())
+    d0 = r0["fig8"]["edges"]["0.5 ms"]["open"]["during_pulse_over_base_peak"]
+    d1 = r1["fig8"]["edges"]["0.5 ms"]["open"]["during_pulse_over_base_peak"]
+    assert abs(d1) < abs(d0) - 0.05  # less stator inertia, a smaller excursion during the pulse
+
+
+def test_reproduce_refuses_a_start_value_outside_the_plant(default_ssp, tmp_path, capsys):
+    code = main(["reproduce", str(default_ssp), "--out", str(tmp_path), "--points", "4", "--serial",
+                 "--no-progress", "--set", "controller.omega_c=100"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "controller.omega_c" in err and "plant.*" in err and "controller.model.*" in err
+    assert not (tmp_path / "results.json").exists()
