@@ -118,3 +118,53 @@ def blas_kernels():
     if len(out) < 2:
         pytest.skip(f"this CPU offers one OpenBLAS kernel only ({default}); nothing to compare")
     return out
+
+
+# ---------------------------------------------------------------------- a locale with a decimal comma
+_COMMA_LOCALES = ("de_DE.UTF-8", "de_DE.utf8", "fr_FR.UTF-8", "fr_FR.utf8", "de_DE", "fr_FR")
+
+
+@pytest.fixture(scope="session")
+def decimal_comma_locale(tmp_path_factory):
+    """The name of a locale whose decimal point is a comma, usable with ``setlocale``.
+
+    An installed one if there is one; else ``de_DE.UTF-8`` compiled here with glibc's
+    ``localedef`` from the system's locale sources (Debian's ``locales`` package) into a
+    session folder, with ``LOCPATH`` pointing there for the session. Skips, saying what
+    to install, where neither is possible.
+    """
+    import locale
+    import os
+    import shutil
+    import subprocess
+
+    old = locale.setlocale(locale.LC_NUMERIC)
+    try:
+        for name in _COMMA_LOCALES:
+            try:
+                locale.setlocale(locale.LC_NUMERIC, name)
+            except locale.Error:
+                continue
+            if locale.localeconv()["decimal_point"] == ",":
+                yield name
+                return
+    finally:
+        locale.setlocale(locale.LC_NUMERIC, old)
+    localedef = shutil.which("localedef")
+    if localedef is None or not os.path.isfile("/usr/share/i18n/locales/de_DE"):
+        pytest.skip("no locale with a decimal comma is installed and none can be compiled "
+                    "(install Debian's 'locales' package, or generate de_DE.UTF-8)")
+    folder = tmp_path_factory.mktemp("locales")
+    proc = subprocess.run([localedef, "-i", "de_DE", "-f", "UTF-8", str(folder / "de_DE.UTF-8")],
+                          capture_output=True, text=True, timeout=120)
+    if not (folder / "de_DE.UTF-8").is_dir():
+        pytest.skip(f"localedef could not compile de_DE.UTF-8: {proc.stderr.strip()[-500:]}")
+    saved = os.environ.get("LOCPATH")
+    os.environ["LOCPATH"] = str(folder)
+    try:
+        yield "de_DE.UTF-8"
+    finally:
+        if saved is None:
+            os.environ.pop("LOCPATH", None)
+        else:
+            os.environ["LOCPATH"] = saved

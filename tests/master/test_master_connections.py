@@ -65,14 +65,22 @@ class TestUnits:
     def test_equivalent_units_by_definition(self, make_ssp, fmus):
         ssp = make_ssp(_src_gain(fmus), [("src.y", "gain.u")], units={"src": {"y": "N.m"}, "gain": {"u": "J"}},
                        unit_definitions=[Unit("N.m", kg=1, m=2, s=-2), Unit("J", kg=1, m=2, s=-2)])
-        with Simulation(ssp):
-            pass
+        with Simulation(ssp) as sim:  # accepted, and the value is passed on as it is
+            assert sim.links[0].factor == 1.0
+        res = simulate_ssp(ssp, stop_time=5 * H, step_size=H, start_values={"gain.bias": 0.0})
+        assert np.array_equal(res["gain.y"][1:], res["time"][:-1])  # the source's y = t, gain 1
 
     def test_suppress_unit_conversion(self, make_ssp, fmus):
+        """m into mm without a conversion is refused (test_m_to_mm_refused); with
+        suppressUnitConversion it is accepted and the number passes unconverted."""
         conn = Connection("src", "y", "gain", "u", suppress_unit_conversion=True)
-        ssp = make_ssp(_src_gain(fmus), [conn], units={"src": {"y": "m"}, "gain": {"u": "mm"}})
-        with Simulation(ssp):
-            pass
+        ssp = make_ssp(_src_gain(fmus), [conn], units={"src": {"y": "m"}, "gain": {"u": "mm"}},
+                       unit_definitions=[M, MM])
+        with Simulation(ssp) as sim:
+            assert sim.links[0].factor == 1.0
+        res = simulate_ssp(ssp, stop_time=5 * H, step_size=H, start_values={"gain.bias": 0.0})
+        assert np.array_equal(res["gain.y"][1:], res["time"][:-1])  # not 1000 t
+        assert res["time"][-1] > 0 and res["gain.y"][-1] > 0
 
 
 @pytest.mark.fmu

@@ -139,28 +139,23 @@ def simulate(ctrl, n, r, f=0.0, B_plant=None, y0=None, delay=0):
 
 
 def model_B():
-    """B = J_p^-1 H_p (eq. 36) of the shipped platform at home, or a synthetic one.
+    """B = J_p^-1 H_p (eq. 36) of the shipped platform at home.
 
-    The synthetic B = M^-1 H with a seeded SPD mass matrix M (masses and inertias
-    of the paper's order) and a random, well-conditioned H.
+    No fallback: a plant model that cannot give its mass matrix or H_p fails these
+    tests at collection, rather than letting them pass on a stand-in matrix.
     """
-    try:
-        from stewart_model import Dynamics, Platform
-        from stewart_model.kinematics import inverse_kinematics
+    from stewart_model import Dynamics, Platform
+    from stewart_model.kinematics import inverse_kinematics
 
-        P = Platform.from_calibration()
-        M = Dynamics(P).mass_matrix(np.zeros(6))
-        Hp = inverse_kinematics(P.geometry, np.zeros(6)).Hp
-        return np.linalg.solve(M, Hp), "calibrated-platform"
-    except Exception:  # the plant model is written in parallel; fall back
-        rng = np.random.default_rng(20240601)
-        Q, _ = np.linalg.qr(rng.standard_normal((6, 6)))
-        M = Q @ np.diag([8.5, 8.5, 8.5, 0.06, 0.06, 0.09]) @ Q.T
-        Hm = np.eye(6) + 0.3 * rng.standard_normal((6, 6))
-        return np.linalg.solve(M, Hm), "synthetic-seeded"
+    P = Platform.from_calibration()
+    M = Dynamics(P).mass_matrix(np.zeros(6))
+    Hp = inverse_kinematics(P.geometry, np.zeros(6)).Hp
+    B = np.linalg.solve(M, Hp)
+    assert np.all(np.isfinite(B)) and np.linalg.cond(B) < 1e6, "the calibrated platform's B = M^-1 H_p is unusable"
+    return B
 
 
-B_MODEL, B_SOURCE = model_B()
+B_MODEL = model_B()
 
 
 # ----------------------------------------------------------------------------- continuous
@@ -389,9 +384,9 @@ def test_constant_disturbance_rejected(observer, gains, b_ratio):
     assert np.max(np.abs(Y[:, 0] - r[0])) > 1e3 * 1e-9 * scale  # there was a transient to reject
 
 
-@pytest.mark.parametrize("channel", [pytest.param(j, id=f"ch{j + 1}-{B_SOURCE}") for j in range(6)])
+@pytest.mark.parametrize("channel", [pytest.param(j, id=f"ch{j + 1}") for j in range(6)])
 def test_decoupling(channel):
-    """With B = the plant's own B (``B_SOURCE``) and xdd = B u, a reference step in
+    """With B = the calibrated platform's own B and xdd = B u, a reference step in
     one channel moves only that channel (eqs. 36-38), with the SISO response."""
     p = LADRCParams(omega_o=500.0, omega_c=100.0, h=H)
     r = np.zeros(6)

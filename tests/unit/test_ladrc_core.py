@@ -712,19 +712,12 @@ def test_nan_step_size_refused(lib, adapter, B_cal):
     assert c.msg.startswith("communication step nan s at t = 0 s differs from the controller's sample period")
 
 
-def test_messages_independent_of_locale(lib, B_cal):
+def test_messages_independent_of_locale(lib, B_cal, decimal_comma_locale):
     """A C locale with a decimal comma (set by a host) changes nothing in the messages."""
     import locale
 
     old = locale.setlocale(locale.LC_NUMERIC)
-    for name in ("de_DE.UTF-8", "de_DE.utf8", "fr_FR.UTF-8", "fr_FR.utf8", "de_DE", "fr_FR"):
-        try:
-            locale.setlocale(locale.LC_NUMERIC, name)
-            break
-        except locale.Error:
-            continue
-    else:
-        pytest.skip("no locale with a decimal comma is installed")
+    locale.setlocale(locale.LC_NUMERIC, decimal_comma_locale)
     try:
         assert locale.localeconv()["decimal_point"] == ","
         assert [_repr_c(lib, x) for x in (0.5, 1e-5, 123.456, 2.0 ** -1022)] == \
