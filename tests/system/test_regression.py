@@ -40,3 +40,26 @@ def test_band_logic_on_synthetic_signals():
     shifted = regress._band_check("s", "y", t, np.roll(ref, 1), ref, regress.Band(rtol=1e-3, dx=1))
     assert ok.passed and not bad.passed and shifted.passed
     assert bad.worst == pytest.approx(1e-5)
+
+
+def test_update_refuses_a_tree_with_uncommitted_changes(default_ssp, tmp_path, monkeypatch, capsys):
+    """References must name a commit someone can check out: --update from a changed tree is refused
+    (nothing written) unless asked for, and then the README says '+changes'."""
+    from cosim.cli import main
+    from cosim.experiments import reproduce
+
+    monkeypatch.setattr(reproduce, "_git_commit", lambda: "abc1234+changes")
+    refs = tmp_path / "refs"
+    code = main(["regress", str(default_ssp), "--update", "--reference", str(refs), "--scenario", "sine"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "uncommitted changes (abc1234+changes)" in err and "--allow-uncommitted" in err
+    assert not refs.exists()
+    code = main(["regress", str(default_ssp), "--update", "--reference", str(refs), "--scenario", "sine",
+                 "--allow-uncommitted"])
+    assert code == 0
+    assert "abc1234+changes" in (refs / "README.md").read_text()
+    monkeypatch.setattr(reproduce, "_git_commit", lambda: "abc1234")
+    code = main(["regress", str(default_ssp), "--update", "--reference", str(refs), "--scenario", "sine"])
+    assert code == 0
+    assert "commit `abc1234`" in (refs / "README.md").read_text()
