@@ -25,7 +25,7 @@ Fixed choices (the solution is not unique; these are the assumptions):
   angle is the one choice made with the targets in view: at 20 deg the second
   peak cannot come below 116.13 rad/s for any base radius and centre-of-mass
   height that put the first at 60.6 rad/s (``--alternatives`` shows it); at 25 deg
-  all three targets are met to rounding.
+  all three targets are met to 1e-10 (tests/unit/test_calibration.py).
 * Equal damping in all legs; gravity zero; springs unloaded at home.
 
 Free: base joint radius, payload centre-of-mass height above the payload joint

@@ -24,6 +24,14 @@ def test_maximum_within_0p3_dB(achieved):
     assert achieved["x_max_dB"] == pytest.approx(calibrate.TARGET_MAX_DB, abs=0.3)
 
 
+def test_the_targets_are_met_to_the_solvers_precision(achieved):
+    """"met to rounding" (fmus/plant/README.md, calibrate.py): 1e-10 relative for the peaks and
+    1e-10 dB for the maximum (measured 8.3e-13 relative and 2.3e-12 dB)."""
+    for w, target in zip(achieved["x_peaks_rad_s"], calibrate.TARGET_PEAKS):
+        assert abs(w / target - 1.0) < 1e-10, (w, target)
+    assert abs(achieved["x_max_dB"] - calibrate.TARGET_MAX_DB) < 1e-10
+
+
 def test_shipped_record_matches_a_fresh_evaluation(achieved):
     from stewart_model.calibrated import calibration_record
 
