@@ -112,8 +112,8 @@ class _End:
     unit_def: Optional[Unit]
 
 
-def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[str, object]
-                        ) -> Tuple[List[Link], List[str]]:
+def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[str, object],
+                        warnings: Optional[List[str]] = None) -> Tuple[List[Link], List[str]]:
     """Check and orient every connection of the system.
 
     Rules: a connection joins one output to one input (SSP's start/end naming
@@ -124,7 +124,9 @@ def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[
     (``ssd:Units`` or the FMU's ``UnitDefinitions``); different units need a
     ``LinearTransformation`` (checked against the unit definitions when both are
     known) or ``suppressUnitConversion="true"``. The master converts no units
-    implicitly. No input has two sources.
+    implicitly. No input has two sources. An Integer connects to an Enumeration
+    (FMI 2.0 enumerations are integers). A unit declared on one end only is
+    accepted with a warning (tools write such connections).
 
     Parameters
     ----------
@@ -132,6 +134,8 @@ def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[
         The system.
     model_descriptions : mapping
         ``{component name: fmpy ModelDescription}``.
+    warnings : list, optional
+        Where to append warnings (a connection whose unit only one end declares).
 
     Returns
     -------
@@ -199,10 +203,13 @@ def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[
                             "(or system input -> component input, component output -> system output)")
             continue
         src, dst = oriented
-        if src.type is not None and dst.type is not None and src.type != dst.type:
+        if src.type is not None and dst.type is not None and src.type != dst.type \
+                and {src.type, dst.type} != {"Integer", "Enumeration"}:
             problems.append(f"{where}: type mismatch, {src.endpoint} is {src.type} but {dst.endpoint} is {dst.type}")
             continue
         ctype = src.type or dst.type or "Real"
+        if ctype == "Enumeration":
+            ctype = "Integer"  # carried as its integer value
         if ctype == "String":
             problems.append(f"{where}: String connections are not supported")
             continue
@@ -214,6 +221,11 @@ def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[
         if unit_problem:
             problems.append(f"{where}: {unit_problem}")
             continue
+        if warnings is not None and ctype == "Real" and (src.unit is None) != (dst.unit is None) \
+                and not conn.suppress_unit_conversion:
+            known, other = (src, dst) if src.unit is not None else (dst, src)
+            warnings.append(f"{where}: {known.endpoint} is in {known.unit!r} but {other.endpoint} declares no unit; "
+                            "the value is passed on unconverted")
         links.append(Link(src.endpoint, dst.endpoint, ctype, float(t.factor) if t else 1.0,
                           float(t.offset) if t else 0.0, conn))
         sources_of.setdefault(dst.endpoint, []).append(src.endpoint)

@@ -373,7 +373,8 @@ class Simulation:
             if me is not None:
                 self.model_exchange[comp.name] = me
 
-        self.links, problems = resolve_connections(self.structure, self.model_descriptions)
+        self._connection_warnings: List[str] = []
+        self.links, problems = resolve_connections(self.structure, self.model_descriptions, self._connection_warnings)
         if problems:
             raise ConnectionCheckError(problems)
 
@@ -428,7 +429,7 @@ class Simulation:
             for v in self.model_descriptions[comp].modelVariables:
                 if v.causality == "input" and Endpoint(comp, v.name) not in fed and (comp, v.name) not in self._values:
                     loose.append((f"{comp}.{v.name}", v.start))
-        self.warnings = list(self._binding_warnings) + [
+        self.warnings = list(self._connection_warnings) + list(self._binding_warnings) + [
             f"input {n} is not connected and no value is set for it; it keeps its start value {s}"
             for n, s in loose]
         for n, s in loose:

@@ -42,9 +42,16 @@ When it is absent, the step size is taken from OSP's
 OMSimulator's ``org.openmodelica`` (``oms:FixedStepMaster/@stepSize``) annotation
 if present. Every other annotation is kept as XML text and written back unchanged.
 
+Nested systems (``ssd:System`` in ``ssd:Elements``, to any depth) are read and
+flattened (:func:`flatten_system`): the master steps one system whose components
+carry their paths as names (``SuT.edrive_mass``), so nesting costs nothing per step;
+the nested form is kept (:attr:`SystemStructure.nested_system`) and written back.
+A connection element ``startElement=""`` (as OMSimulator writes it) names the
+system itself.
+
 Limitations (refused with :class:`~cosim.errors.SSPError`, never silently
-ignored): nested systems, signal dictionaries, parameter mappings (``.ssm``),
-parameter bindings of other MIME types. Geometry elements are not kept.
+ignored): signal dictionaries, parameter mappings (``.ssm``), parameter bindings of
+other MIME types. Geometry elements are not kept.
 """
 from __future__ import annotations
 
@@ -344,7 +351,12 @@ class Component:
 
 @dataclass
 class System:
-    """The top-level ``ssd:System``: components, system connectors, connections, bindings."""
+    """An ``ssd:System``: components, nested systems, system connectors, connections, bindings.
+
+    The system a :class:`SystemStructure` holds is flat (:func:`flatten_system`): its
+    components carry their paths as names and ``systems`` is empty; the nested one as
+    read is :attr:`SystemStructure.nested_system`.
+    """
 
     name: str
     components: List[Component] = field(default_factory=list)
@@ -353,6 +365,11 @@ class System:
     parameter_bindings: List[ParameterBinding] = field(default_factory=list)
     description: Optional[str] = None
     annotations: List[Annotation] = field(default_factory=list)
+    #: nested ``ssd:System`` elements (before flattening)
+    systems: List["System"] = field(default_factory=list)
+    #: after flattening: ``{"Sub.connector": [(component, variable, transformation)]}``, the component
+    #: parameters a nested system's parameter connector feeds (a binding of it sets them)
+    aliases: Dict[str, List[Tuple[str, str, Optional["LinearTransformation"]]]] = field(default_factory=dict)
 
     def component(self, name: str) -> Optional[Component]:
         """The component of that name, or ``None``."""
@@ -412,6 +429,8 @@ class SystemStructure:
     generation_tool: Optional[str] = None
     #: where it was read from (file or archive member), for messages
     origin: Optional[str] = None
+    #: the system as read, with its nested systems, when it had any (``system`` is then its flattening)
+    nested_system: Optional[System] = None
 
     @property
     def settings(self) -> MasterSettings:
@@ -750,7 +769,7 @@ def _read_connectors(parent: etree._Element, origin: str) -> List[Connector]:
             te = c.find(f"ssc:{t}", NS)
             if te is not None:
                 conn.type = t
-                conn.unit = te.get("unit") if t == "Real" else None
+                conn.unit = (te.get("unit") or None) if t == "Real" else None  # unit="" declares none
                 conn.enumeration = te.get("name") if t == "Enumeration" else None
                 break
         conn.annotations = _read_annotations(c, "ssd")
@@ -844,7 +863,27 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
     sys_el = root.find("ssd:System", NS)
     if sys_el is None:
         raise SSPError("no ssd:System element", file=origin)
-    system = System(name=sys_el.get("name", ""), description=sys_el.get("description"))
+    system = _read_system(sys_el, origin, package)
+    nested = system if system.systems else None
+    if nested is not None or any(c.kind == "parameter" for c in system.connectors):
+        system = flatten_system(system, origin)  # also resolves system parameter connectors into aliases
+
+    structure = SystemStructure(name=root.get("name", ""), system=system, version=root.get("version", "1.0"),
+                                description=root.get("description"), generation_tool=root.get("generationTool"),
+                                origin=origin, nested_system=nested)
+    structure.units = _read_units(root, "ssd", origin)
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        structure.default_experiment = DefaultExperiment(start_time=_float(de, "startTime", origin, finite=True),
+                                                         stop_time=_float(de, "stopTime", origin, finite=True),
+                                                         annotations=_read_annotations(de, "ssd"))
+    structure.annotations = _read_annotations(root, "ssd")
+    return structure
+
+
+def _read_system(sys_el: etree._Element, origin: str, package: Optional[SSPPackage]) -> System:
+    """One ``ssd:System`` element, its nested systems read into :attr:`System.systems`."""
+    system = System(name=_name(sys_el, origin, "a system"), description=sys_el.get("description"))
     system.connectors = _read_connectors(sys_el, origin)
     system.parameter_bindings = _read_bindings(sys_el, origin, package, None)
     elements = sys_el.find("ssd:Elements", NS)
@@ -853,8 +892,8 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
             if not isinstance(e.tag, str):
                 continue
             if e.tag == _q("ssd", "System"):
-                raise SSPError(f"nested system {e.get('name')!r} is not supported; flatten it into the top-level system",
-                               file=origin, element="ssd:System", line=e.sourceline)
+                system.systems.append(_read_system(e, origin, package))
+                continue
             if e.tag == _q("ssd", "SignalDictionaryReference"):
                 raise SSPError("signal dictionaries are not supported", file=origin,
                                element="ssd:SignalDictionaryReference", line=e.sourceline)
@@ -870,14 +909,16 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
             comp.parameter_bindings = _read_bindings(e, origin, package, comp.source)
             comp.annotations = _read_annotations(e, "ssd")
             system.components.append(comp)
-    names = [c.name for c in system.components]
+    names = [c.name for c in system.components] + [s.name for s in system.systems]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise SSPError(f"component names must be unique; duplicated: {dupes}", file=origin, element="ssd:Elements")
+        raise SSPError(f"element names must be unique within a system; duplicated in {system.name!r}: {dupes}",
+                       file=origin, element="ssd:Elements")
     for c in sys_el.findall("ssd:Connections/ssd:Connection", NS):
-        conn = Connection(start_element=c.get("startElement"),
+        conn = Connection(start_element=c.get("startElement") or None,  # "" (as OMSimulator writes): the system
                           start_connector=_name(c, origin, "a connection", "startConnector"),
-                          end_element=c.get("endElement"), end_connector=_name(c, origin, "a connection", "endConnector"),
+                          end_element=c.get("endElement") or None,
+                          end_connector=_name(c, origin, "a connection", "endConnector"),
                           suppress_unit_conversion=c.get("suppressUnitConversion", "false").lower() in ("true", "1"),
                           description=c.get("description"))
         lt = c.find("ssc:LinearTransformation", NS)
@@ -896,18 +937,173 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
     if sys_el.find("ssd:SignalDictionaries", NS) is not None:
         raise SSPError("signal dictionaries are not supported", file=origin, element="ssd:SignalDictionaries")
     system.annotations = _read_annotations(sys_el, "ssd")
+    return system
 
-    structure = SystemStructure(name=root.get("name", ""), system=system, version=root.get("version", "1.0"),
-                                description=root.get("description"), generation_tool=root.get("generationTool"),
-                                origin=origin)
-    structure.units = _read_units(root, "ssd", origin)
-    de = root.find("ssd:DefaultExperiment", NS)
-    if de is not None:
-        structure.default_experiment = DefaultExperiment(start_time=_float(de, "startTime", origin, finite=True),
-                                                         stop_time=_float(de, "stopTime", origin, finite=True),
-                                                         annotations=_read_annotations(de, "ssd"))
-    structure.annotations = _read_annotations(root, "ssd")
-    return structure
+
+def _compose(first: Optional[LinearTransformation], then: Optional[LinearTransformation]) -> Optional[LinearTransformation]:
+    """``then(first(x))`` as one transformation (``None``: the identity)."""
+    if first is None:
+        return then
+    if then is None:
+        return first
+    return LinearTransformation(factor=then.factor * first.factor, offset=then.factor * first.offset + then.offset)
+
+
+#: connector kinds whose value flows out of a component (or into a system from outside)
+_SOURCE_KINDS = ("output", "calculatedParameter")
+
+
+def flatten_system(system: System, origin: Optional[str] = None) -> System:
+    """The system with its nested systems dissolved: what the master steps.
+
+    Components get their path as name (``SuT.edrive_mass``); the connections of every
+    level are joined through the nested systems' connectors into one connection per
+    input, from the output that feeds it (their LinearTransformations composed along
+    the way, ``suppressUnitConversion`` kept where any link has it); the top level's
+    own connectors stay. Parameter bindings of a nested system move to the top with
+    its path before their prefix, deepest first, so that (SSP 1.0) a higher level's
+    binding wins over a lower one's. A value bound to a nested system's parameter
+    connector reaches the component parameters it is connected to
+    (:attr:`System.aliases`).
+
+    Raises
+    ------
+    SSPError
+        A connection naming an element or connector that does not exist, or an input
+        fed from two sources.
+    """
+    components: List[Component] = []
+    edges = []  # (port a, port b, Connection); a port is ("C" or "S", element path, connector)
+    kinds: Dict[Tuple[str, str, str], str] = {}
+
+    def walk(sys: System, path: str):
+        here = path[:-1] if path else ""
+        for c in sys.connectors:
+            kinds[("S", here, c.name)] = c.kind
+        for sub in sys.systems:
+            walk(sub, path + sub.name + ".")
+        for comp in sys.components:
+            components.append(dataclasses.replace(comp, name=path + comp.name))
+            for c in comp.connectors:
+                kinds[("C", path + comp.name, c.name)] = c.kind
+
+        def port(elem: Optional[str], conn: str, c: Connection):
+            if elem is None:
+                key = ("S", here, conn)
+            elif sys.component(elem) is not None:
+                key = ("C", path + elem, conn)
+            elif any(x.name == elem for x in sys.systems):
+                key = ("S", path + elem, conn)
+            else:
+                raise SSPError(f"connection {c.start} -> {c.end} in system {sys.name!r}: no element named {elem!r}",
+                               file=origin, element="ssd:Connection")
+            if key not in kinds:
+                owner = f"component {path + elem!r}" if key[0] == "C" else \
+                    f"system {(here if elem is None else path + elem) or sys.name!r}"
+                raise SSPError(f"connection {c.start} -> {c.end} in system {sys.name!r}: {owner} declares no "
+                               f"connector {conn!r}", file=origin, element="ssd:Connection")
+            return key
+
+        for c in sys.connections:
+            edges.append((port(c.start_element, c.start_connector, c), port(c.end_element, c.end_connector, c), c))
+
+    walk(system, "")
+    adjacent: Dict[Tuple[str, str, str], list] = {}
+    for a, b, c in edges:
+        adjacent.setdefault(a, []).append((b, c, True))
+        adjacent.setdefault(b, []).append((a, c, False))
+
+    def is_source(p) -> bool:
+        kind = kinds[p]
+        if p[0] == "C":
+            return kind in _SOURCE_KINDS
+        return p[1] == "" and kind == "input"  # the top level's inputs come from outside
+
+    def is_sink(p) -> bool:
+        kind = kinds[p]
+        if p[0] == "C":
+            return kind in ("input", "parameter")
+        return p[1] == "" and kind == "output"
+
+    def element(p):
+        return None if p[0] == "S" and p[1] == "" else p[1]
+
+    flat: List[Connection] = []
+    aliases: Dict[str, List[Tuple[str, str, Optional[LinearTransformation]]]] = {}
+    seen = set()
+    for start in adjacent:
+        if start in seen:
+            continue
+        # the connected ports, each with the transformation from the first source found
+        group, stack = {}, [start]
+        while stack:
+            p = stack.pop()
+            if p in group:
+                continue
+            group[p] = None
+            stack.extend(q for q, _, _ in adjacent[p] if q not in group)
+        seen.update(group)
+        sources = [p for p in group if is_source(p)]
+        if len(sources) > 1:
+            names = ", ".join(sorted((p[1] + "." if p[1] else "") + p[2] for p in sources))
+            raise SSPError(f"connected connectors with more than one source: {names}", file=origin,
+                           element="ssd:Connection")
+        # from the source (or, for a group fed by a nested system's parameter connector, from that)
+        roots = sources or [p for p in group if p[0] == "S" and kinds[p] == "parameter"]
+        for root in roots[:1]:
+            reach = {root: (None, False)}
+            order = [root]
+            while order:
+                p = order.pop()
+                lt, suppress = reach[p]
+                for q, c, forward in adjacent[p]:
+                    if q in reach:
+                        continue
+                    reach[q] = (_compose(lt, c.transformation), suppress or c.suppress_unit_conversion)
+                    order.append(q)
+            sinks = [q for q in reach if q != root and is_sink(q)]
+            if sources:
+                for q in sinks:
+                    lt, suppress = reach[q]
+                    flat.append(Connection(element(root), root[2], element(q), q[2], transformation=lt,
+                                           suppress_unit_conversion=suppress))
+            for alias in [q for q in reach if q[0] == "S" and kinds[q] == "parameter"]:
+                base_lt = reach[alias][0]
+                targets = []
+                for q in sinks:
+                    if q[0] != "C":
+                        continue
+                    # alias -> q: the root's path to q without the part up to the alias (a tree: exact where the
+                    # alias lies on the way, else the whole path, which is what a value set there also meets)
+                    lt = reach[q][0]
+                    if base_lt is not None and lt is not None and base_lt.factor != 0:
+                        lt = LinearTransformation(lt.factor / base_lt.factor,
+                                                  lt.offset - lt.factor / base_lt.factor * base_lt.offset)
+                    targets.append((q[1], q[2], lt))
+                aliases[f"{alias[1]}.{alias[2]}" if alias[1] else alias[2]] = targets
+    for p, kind in kinds.items():  # a parameter connector connected to nothing: a value bound to it sets nothing
+        if p[0] == "S" and kind == "parameter":
+            aliases.setdefault(f"{p[1]}.{p[2]}" if p[1] else p[2], [])
+    out = System(name=system.name, components=components, connectors=list(system.connectors), connections=flat,
+                 parameter_bindings=_deepest_first(system) + list(system.parameter_bindings),
+                 description=system.description, annotations=list(system.annotations))
+    out.aliases = aliases
+    return out
+
+
+def _deepest_first(system: System, path: str = "") -> List[ParameterBinding]:
+    """The nested systems' bindings, prefixed with their paths, deepest level first."""
+    levels: Dict[int, List[ParameterBinding]] = {}
+
+    def walk(sys: System, p: str, depth: int):
+        for sub in sys.systems:
+            walk(sub, p + sub.name + ".", depth + 1)
+        if depth:
+            levels.setdefault(depth, []).extend(dataclasses.replace(b, prefix=p + b.prefix)
+                                                for b in sys.parameter_bindings)
+
+    walk(system, path, 0)
+    return [b for d in sorted(levels, reverse=True) for b in levels[d]]
 
 
 def _read_master_settings(structure: SystemStructure) -> MasterSettings:
@@ -1077,20 +1273,16 @@ def _write_bindings(parent: etree._Element, bindings: Sequence[ParameterBinding]
         _write_annotations(e, "ssd", b.annotations)
 
 
-def _structure_element(structure: SystemStructure) -> etree._Element:
-    root = etree.Element(_q("ssd", "SystemStructureDescription"),
-                         nsmap={"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"]})
-    root.set("version", structure.version or "1.0")
-    root.set("name", structure.name)
-    _set_opt(root, "description", structure.description)
-    _set_opt(root, "generationTool", structure.generation_tool)
-    s = structure.system
-    se = etree.SubElement(root, _q("ssd", "System"), name=s.name)
+def _system_element(parent: etree._Element, s: System) -> etree._Element:
+    """Write one ``ssd:System`` (its nested systems inside its Elements)."""
+    se = etree.SubElement(parent, _q("ssd", "System"), name=s.name)
     _set_opt(se, "description", s.description)
     _write_connectors(se, s.connectors)
     _write_bindings(se, s.parameter_bindings)
-    if s.components:
+    if s.components or s.systems:
         ee = etree.SubElement(se, _q("ssd", "Elements"))
+        for sub in s.systems:
+            _system_element(ee, sub)
         for c in s.components:
             ce = etree.SubElement(ee, _q("ssd", "Component"), name=c.name)
             if c.type != FMU_MIME_TYPE:
@@ -1120,6 +1312,17 @@ def _structure_element(structure: SystemStructure) -> etree._Element:
                                  factor=_fmt_real(c.transformation.factor), offset=_fmt_real(c.transformation.offset))
             _write_annotations(e, "ssd", c.annotations)
     _write_annotations(se, "ssd", s.annotations)
+    return se
+
+
+def _structure_element(structure: SystemStructure) -> etree._Element:
+    root = etree.Element(_q("ssd", "SystemStructureDescription"),
+                         nsmap={"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"]})
+    root.set("version", structure.version or "1.0")
+    root.set("name", structure.name)
+    _set_opt(root, "description", structure.description)
+    _set_opt(root, "generationTool", structure.generation_tool)
+    _system_element(root, structure.nested_system or structure.system)
     _write_units(root, "ssd", structure.units)
     de = structure.default_experiment
     if de is not None:
@@ -1467,12 +1670,23 @@ def binding_assignments(structure: SystemStructure) -> List[ParameterAssignment]
             for p in ps.parameters:
                 out.append(ParameterAssignment(comp.name, b.prefix + p.name, p.type, p.value, p.unit,
                                                f"{ps.origin or structure.origin}: binding of component {comp.name!r}"))
+    aliases = structure.system.aliases
     for b in structure.system.parameter_bindings:
         ps = _binding_set(b, structure)
+        level = b.prefix.rsplit(".", 1)[0] if "." in b.prefix else ""
+        what = f"binding of system {level!r}" if level else "system binding"
         for p in ps.parameters:
-            comp, var = split_hierarchical_name(b.prefix + p.name, names)
-            out.append(ParameterAssignment(comp, var, p.type, p.value, p.unit,
-                                           f"{ps.origin or structure.origin}: system binding"))
+            name = b.prefix + p.name
+            if name in aliases:  # a nested system's parameter connector: the parameters it feeds
+                for comp, var, lt in aliases[name]:
+                    value = p.value
+                    if lt is not None and p.type == "Real":
+                        value = lt.factor * float(value) + lt.offset
+                    out.append(ParameterAssignment(comp, var, p.type, value, p.unit,
+                                                   f"{ps.origin or structure.origin}: {what}, through {name}"))
+                continue
+            comp, var = split_hierarchical_name(name, names)
+            out.append(ParameterAssignment(comp, var, p.type, p.value, p.unit, f"{ps.origin or structure.origin}: {what}"))
     return out
 
 

@@ -192,7 +192,8 @@ class TestPacking:
 
 class TestUnsupported:
     @pytest.mark.parametrize("inner, element", [
-        pytest.param('<ssd:Elements><ssd:System name="sub"/></ssd:Elements>', "ssd:System", id="nested-system"),
+        pytest.param('<ssd:Elements><ssd:SignalDictionaryReference name="d" dictionary="x"/></ssd:Elements>',
+                     "ssd:SignalDictionaryReference", id="signal-dictionary"),
         pytest.param('<ssd:ParameterBindings><ssd:ParameterBinding source="a.ssv"><ssd:ParameterMapping source="m.ssm"/>'
                      '</ssd:ParameterBinding></ssd:ParameterBindings>', "ssd:ParameterMapping", id="parameter-mapping"),
     ])
