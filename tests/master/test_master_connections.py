@@ -70,6 +70,18 @@ class TestUnits:
         res = simulate_ssp(ssp, stop_time=5 * H, step_size=H, start_values={"gain.bias": 0.0})
         assert np.array_equal(res["gain.y"][1:], res["time"][:-1])  # the source's y = t, gain 1
 
+    def test_a_unit_on_one_end_only_is_a_warning(self, make_ssp, fmus):
+        """Tools write connections from a connector without a unit to one in bar: accepted, the value
+        passed on unconverted, and a warning names both ends."""
+        ssp = make_ssp(_src_gain(fmus), [("src.y", "gain.u")], units={"gain": {"u": "mm"}}, unit_definitions=[MM])
+        with Simulation(ssp) as sim:
+            assert sim.links[0].factor == 1.0
+            sim.initialize()
+            (w,) = [w for w in sim.warnings if "declares no unit" in w]
+            assert "gain.u is in 'mm' but src.y declares no unit" in w
+        res = simulate_ssp(ssp, stop_time=5 * H, step_size=H, start_values={"gain.bias": 0.0})
+        assert np.array_equal(res["gain.y"][1:], res["time"][:-1])
+
     def test_suppress_unit_conversion(self, make_ssp, fmus):
         """m into mm without a conversion is refused (test_m_to_mm_refused); with
         suppressUnitConversion it is accepted and the number passes unconverted."""
