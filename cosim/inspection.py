@@ -146,7 +146,8 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
     members = package.members()
     n_ssd = sum(1 for m in members if m.endswith(".ssd") and "/" not in m)
     n_ssv = sum(1 for m in members if m.endswith(".ssv"))
-    report.checked.append(f"XSD and references: {n_ssd} SSD, {n_ssv} SSV (SSP 1.0 schemas)")
+    report.checked.append(f"XSD and references: {n_ssd} SSD, {n_ssv} SSV (SSP 1.0 schemas; a version=\"2.0\" "
+                          "document is checked against them with its version read as 1.0)")
     if any("not well-formed" in p for p in problems):
         return report
 

@@ -1499,6 +1499,29 @@ def _readable(message: str) -> str:
     return message
 
 
+#: the elements whose ``version`` attribute names the SSP version of their document
+_VERSIONED = ("SystemStructureDescription", "ParameterSet", "ParameterMapping", "SignalDictionary")
+
+
+def ssp2_as_ssp1(root: etree._Element) -> etree._Element:
+    """A copy of ``root`` with ``version="2.x"`` read as ``"1.0"``, or ``root`` itself.
+
+    SSP 2.0 documents as tools write them today (OMSimulator: ``version="2.0"`` on the
+    SSD and on its parameter sets) keep the SSP 1.0 namespaces and elements; only the
+    version attribute fails the 1.0 schemas' pattern. So they are checked against those
+    schemas with it read as 1.0; anything else that is not SSP 1.0 is still reported.
+    """
+    hits = [e for e in root.iter() if isinstance(e.tag, str) and etree.QName(e).localname in _VERSIONED
+            and (e.get("version") or "").startswith("2.")]
+    if not hits:
+        return root
+    copy_ = copy.deepcopy(root)
+    for e in copy_.iter():
+        if isinstance(e.tag, str) and etree.QName(e).localname in _VERSIONED and (e.get("version") or "").startswith("2."):
+            e.set("version", "1.0")
+    return copy_
+
+
 def _validate(data: Union[bytes, etree._Element], schema_name: str, origin: str) -> List[str]:
     if isinstance(data, (bytes, bytearray)):
         try:
@@ -1507,6 +1530,7 @@ def _validate(data: Union[bytes, etree._Element], schema_name: str, origin: str)
             return [f"{origin}, line {e.lineno}: not well-formed XML: {e.msg}"]
     else:
         root = data
+    root = ssp2_as_ssp1(root)
     schema = _schema(schema_name)
     if schema.validate(root):
         return []

@@ -156,6 +156,20 @@ class TestValidation:
         assert any("'resources/controller.fmu' is not in the package" in p for p in problems)
         assert any("component 'plant' declares no connector 'nope'" in p for p in problems)
 
+    def test_ssp2_documents_as_tools_write_them(self, package):
+        """version="2.0" on the SSD and its inline sets (OMSimulator's SSP 2.0): valid with the version read
+        as 1.0; whatever else is not SSP 1.0 is still reported; a 3.0 is not waved through."""
+        _, folder = package
+        text = (folder / "SystemStructure.ssd").read_text()
+        assert 'version="1.0"' in text and "<ssv:ParameterSet" in text
+        v2 = text.replace('version="1.0"', 'version="2.0"')
+        assert v2.count('version="2.0"') >= 2
+        assert S.validate_ssd(v2.encode(), origin="v2.ssd") == []
+        broken = v2.replace('kind="input"', 'kind="sideways"', 1)
+        assert any("sideways" in p for p in S.validate_ssd(broken.encode(), origin="v2.ssd"))
+        v3 = text.replace('version="1.0"', 'version="3.0"', 1)
+        assert any("'3.0'" in p for p in S.validate_ssd(v3.encode(), origin="v3.ssd"))
+
     def test_not_well_formed(self):
         (problem,) = S.validate_ssd(b"<ssd:SystemStructureDescription", origin="bad.ssd")
         assert problem.startswith("bad.ssd, line 1: not well-formed")
