@@ -25,7 +25,7 @@ import numbers
 from dataclasses import dataclass
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
-from .coupling import close_matches, variable_unit
+from .coupling import _fmu_unit, close_matches, variable_unit
 from .errors import ParameterBindingError
 from .ssp import ParameterAssignment, ParameterSet, SystemStructure, split_hierarchical_name
 
@@ -270,12 +270,25 @@ def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, 
             raise ParameterBindingError(f"{a.origin}: {a.component}.{a.variable} is {v.type}: {e}",
                                         component=a.component, variable=a.variable) from None
         unit = variable_unit(v)
+        origin = a.origin
         if a.unit and unit and a.unit != unit:
-            raise ParameterBindingError(
-                f"{a.origin}: {a.component}.{a.variable} is in {unit!r} but the value is given in {a.unit!r}; "
-                "give it in the variable's unit (no unit is converted implicitly).",
-                component=a.component, variable=a.variable)
-        out[(a.component, a.variable)] = ResolvedValue(a.component, v, value, a.origin)
+            md = model_descriptions[a.component]
+            given = a.unit_definition or structure.unit(a.unit) or _fmu_unit(md, a.unit)
+            wanted = structure.unit(unit) or _fmu_unit(md, unit)
+            where = f"{a.origin}: {a.component}.{a.variable} is in {unit!r} but the value is given in {a.unit!r}"
+            if given is not None and wanted is not None:
+                if given.exponents != wanted.exponents:
+                    raise ParameterBindingError(f"{where}, which is not the same quantity (base-unit exponents "
+                                                f"{given.exponents} against {wanted.exponents}).",
+                                                component=a.component, variable=a.variable)
+                if v.type == "Real" and not given.equivalent(wanted):
+                    value = (given.factor * float(value) + given.offset - wanted.offset) / wanted.factor
+                    origin = f"{a.origin} (converted from {a.value!r} {a.unit})"
+            else:
+                missing = " and ".join(repr(n) for n, d in ((a.unit, given), (unit, wanted)) if d is None)
+                warnings.append(f"{where}; no definition of {missing} (ssc:Units of the SSD or the parameter set, "
+                                "or the FMU's UnitDefinitions), so it is applied unconverted.")
+        out[(a.component, a.variable)] = ResolvedValue(a.component, v, value, origin)
     for w in warnings:
         _log.warning("%s", w)
     return out, warnings

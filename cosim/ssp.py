@@ -49,9 +49,13 @@ the nested form is kept (:attr:`SystemStructure.nested_system`) and written back
 A connection element ``startElement=""`` (as OMSimulator writes it) names the
 system itself.
 
+Parameter mappings (``ssd:ParameterMapping``: an ``.ssm`` of the package or inline)
+rename and transform the values of their binding (LinearTransformation, Boolean,
+Integer and Enumeration mapping transformations) before the binding applies them.
+
 Limitations (refused with :class:`~cosim.errors.SSPError`, never silently
-ignored): signal dictionaries, parameter mappings (``.ssm``), parameter bindings of
-other MIME types. Geometry elements are not kept.
+ignored): signal dictionaries, parameter bindings of other MIME types. A
+parameter mapping is read, not written back. Geometry elements are not kept.
 """
 from __future__ import annotations
 
@@ -324,6 +328,8 @@ class ParameterBinding:
     parameter_set: Optional[ParameterSet] = None
     description: Optional[str] = None
     annotations: List[Annotation] = field(default_factory=list)
+    #: its ``ssd:ParameterMapping`` (already applied to ``parameter_set``), if any
+    mapping: Optional["ParameterMapping"] = None
 
     @property
     def inline(self) -> bool:
@@ -475,6 +481,8 @@ class ParameterAssignment:
     unit: Optional[str]
     origin: str
     from_ssd: bool = True
+    #: the definition of ``unit`` its parameter set gives (``ssv:Units``), if any
+    unit_definition: Optional[Unit] = None
 
 
 #: what zipfile raises on a damaged archive or one it cannot read (beyond BadZipFile: a bad deflate
@@ -787,9 +795,7 @@ def _read_bindings(parent: etree._Element, origin: str, package: Optional[SSPPac
         if pb.type != PARAMETER_SET_MIME_TYPE:
             raise SSPError(f"parameter binding of type {pb.type!r} is not supported (only {PARAMETER_SET_MIME_TYPE})",
                            file=origin, element="ssd:ParameterBinding", line=b.sourceline)
-        if b.find("ssd:ParameterMapping", NS) is not None:
-            raise SSPError("ParameterMapping (.ssm) is not supported; rename the parameters in the .ssv instead",
-                           file=origin, element="ssd:ParameterMapping", line=b.sourceline)
+        mapping_el = b.find("ssd:ParameterMapping", NS)
         values = b.find("ssd:ParameterValues", NS)
         if values is not None:
             if pb.source is not None:
@@ -808,9 +814,144 @@ def _read_bindings(parent: etree._Element, origin: str, package: Optional[SSPPac
                 raise SSPError(f"parameter binding source {pb.source!r}: {e}", file=origin,
                                element="ssd:ParameterBinding", line=b.sourceline) from None
             pb.parameter_set = read_ssv(data, origin=package.describe(member))
+        if mapping_el is not None:
+            pb.mapping = _read_mapping_element(mapping_el, origin, package, component_source)
+            if pb.parameter_set is not None and pb.mapping.loaded:
+                pb.parameter_set = apply_mapping(pb.parameter_set, pb.mapping)
         pb.annotations = _read_annotations(b, "ssd")
         out.append(pb)
     return out
+
+
+# --------------------------------------------------------------------------- parameter mapping (.ssm)
+@dataclass
+class MappingEntry:
+    """One ``ssm:MappingEntry``: the parameter ``source`` of the set sets ``target``, transformed.
+
+    ``transformation`` is a :class:`LinearTransformation` (Real), or a ``{source: target}``
+    dict of a Boolean, Integer or Enumeration mapping transformation, or ``None``.
+    """
+
+    source: str
+    target: str
+    transformation: Any = None
+    suppress_unit_conversion: bool = False
+
+
+@dataclass
+class ParameterMapping:
+    """An ``ssm:ParameterMapping`` (a ``.ssm`` file, or inline in ``ssd:ParameterMapping``)."""
+
+    entries: List[MappingEntry] = field(default_factory=list)
+    origin: Optional[str] = None
+    #: the package member it was read from (``None``: inline)
+    source: Optional[str] = None
+    #: False when the SSD was read without its package (the entries are unknown)
+    loaded: bool = True
+
+
+def _read_mapping_element(el: etree._Element, origin: str, package: Optional[SSPPackage],
+                          component_source: Optional[str]) -> ParameterMapping:
+    """``ssd:ParameterMapping``: its ``source`` (a ``.ssm`` of the package) or its inline ``ssm:ParameterMapping``."""
+    mime = el.get("type", "application/x-ssp-parameter-mapping")
+    if mime != "application/x-ssp-parameter-mapping":
+        raise SSPError(f"parameter mapping of type {mime!r} is not supported (only "
+                       "application/x-ssp-parameter-mapping)", file=origin, element="ssd:ParameterMapping",
+                       line=el.sourceline)
+    src = el.get("source")
+    inline = el.find("ssm:ParameterMapping", NS)
+    if src is not None and inline is not None:
+        raise SSPError("a ParameterMapping with a source must not hold an inline ssm:ParameterMapping", file=origin,
+                       element="ssd:ParameterMapping", line=el.sourceline)
+    if inline is not None:
+        return _mapping_from_element(inline, f"{origin} (inline mapping, line {inline.sourceline})")
+    if src is None:
+        raise SSPError("a ParameterMapping needs a source or an inline ssm:ParameterMapping", file=origin,
+                       element="ssd:ParameterMapping", line=el.sourceline)
+    base = ParameterBinding(source=src, source_base=el.get("sourceBase", "SSD"))
+    member = _binding_member(base, component_source)
+    if package is None:  # read without its package (as packing lists the members): only where it is
+        return ParameterMapping([], origin=member, source=member, loaded=False)
+    try:
+        data = package.read_bytes(member)
+    except SSPError as e:
+        raise SSPError(f"parameter mapping source {src!r}: {e}", file=origin, element="ssd:ParameterMapping",
+                       line=el.sourceline) from None
+    return dataclasses.replace(read_ssm(data, origin=package.describe(member)), source=member)
+
+
+def read_ssm(source: Union[str, os.PathLike, bytes], origin: Optional[str] = None) -> ParameterMapping:
+    """Read an ``.ssm`` parameter mapping (SSP 1.0, or 2.0 as tools write it)."""
+    if isinstance(source, (bytes, bytearray)):
+        data, origin = bytes(source), origin or "<ssm>"
+    else:
+        data, origin = Path(source).read_bytes(), origin or str(source)
+    root = _parse_xml(data, origin)
+    if root.tag != _q("ssm", "ParameterMapping"):
+        raise SSPError(f"expected ssm:ParameterMapping, found {_pretty_tag(root.tag)}", file=origin,
+                       line=root.sourceline)
+    return _mapping_from_element(root, origin)
+
+
+def _mapping_from_element(root: etree._Element, origin: str) -> ParameterMapping:
+    entries = []
+    for e in root.findall("ssm:MappingEntry", NS):
+        if not e.get("source"):
+            continue  # source="" (OMSimulator lists every target so): no parameter of the set maps to it
+        entry = MappingEntry(source=_name(e, origin, "a mapping entry", "source"),
+                             target=_name(e, origin, "a mapping entry", "target"),
+                             suppress_unit_conversion=e.get("suppressUnitConversion", "false").lower() in ("true", "1"))
+        lt = e.find("ssc:LinearTransformation", NS)
+        if lt is not None:
+            entry.transformation = LinearTransformation(factor=_float(lt, "factor", origin, 1.0),
+                                                        offset=_float(lt, "offset", origin, 0.0))
+        for kind in ("Boolean", "Integer", "Enumeration"):
+            m = e.find(f"ssc:{kind}MappingTransformation", NS)
+            if m is not None:
+                table = {}
+                for me in m.findall("ssc:MapEntry", NS):
+                    a, b = me.get("source"), me.get("target")
+                    if a is None or b is None:
+                        raise SSPError(f"{kind}MappingTransformation: a MapEntry needs source and target",
+                                       file=origin, element="ssc:MapEntry", line=me.sourceline)
+                    if kind == "Boolean":
+                        a, b = a.strip().lower() in ("true", "1"), b.strip().lower() in ("true", "1")
+                    elif kind == "Integer":
+                        try:
+                            a, b = int(a), int(b)
+                        except ValueError:
+                            raise SSPError(f"IntegerMappingTransformation: {a!r} -> {b!r} are not integers",
+                                           file=origin, element="ssc:MapEntry", line=me.sourceline) from None
+                    table[a] = b
+                entry.transformation = table
+        entries.append(entry)
+    return ParameterMapping(entries, origin)
+
+
+def apply_mapping(ps: ParameterSet, mapping: ParameterMapping) -> ParameterSet:
+    """The parameter set as its binding applies it: each mapped parameter under its target
+    name(s), transformed; the others under their own names (SSP 1.0, section 5.3.3)."""
+    by_source: Dict[str, List[MappingEntry]] = {}
+    for e in mapping.entries:
+        by_source.setdefault(e.source, []).append(e)
+    out = []
+    for p in ps.parameters:
+        entries = by_source.get(p.name)
+        if not entries:
+            out.append(p)
+            continue
+        for e in entries:
+            value, t = p.value, e.transformation
+            if isinstance(t, LinearTransformation):
+                if p.type != "Real":
+                    raise SSPError(f"mapping {p.name} -> {e.target}: a LinearTransformation needs a Real "
+                                   f"parameter, not {p.type}", file=mapping.origin, element="ssm:MappingEntry")
+                value = t.factor * float(value) + t.offset
+            elif isinstance(t, dict):
+                value = t.get(value, value)
+            out.append(dataclasses.replace(p, name=e.target, value=value))
+    return dataclasses.replace(ps, parameters=out,
+                               origin=f"{ps.origin or ps.name} mapped by {mapping.origin or 'a parameter mapping'}")
 
 
 def _binding_member(binding: ParameterBinding, component_source: Optional[str]) -> str:
@@ -1475,9 +1616,13 @@ def _referenced_members(structure: SystemStructure) -> List[Tuple[Optional[str],
         for b in c.parameter_bindings:
             if b.source is not None:
                 add(lambda: _binding_member(b, c.source), f"parameter set of component {c.name!r}")
+            if b.mapping is not None and b.mapping.source is not None:
+                refs.append((b.mapping.source, f"parameter mapping of component {c.name!r}"))
     for b in structure.system.parameter_bindings:
         if b.source is not None:
             add(lambda: _binding_member(b, None), "system parameter set")
+        if b.mapping is not None and b.mapping.source is not None:
+            refs.append((b.mapping.source, "system parameter mapping"))
     return refs
 
 
@@ -1688,12 +1833,17 @@ def binding_assignments(structure: SystemStructure) -> List[ParameterAssignment]
     """
     names = [c.name for c in structure.system.components]
     out: List[ParameterAssignment] = []
+
+    def unit_of(ps, p):
+        return next((u for u in ps.units if u.name == p.unit), None) if p.unit else None
+
     for comp in structure.system.components:
         for b in comp.parameter_bindings:
             ps = _binding_set(b, structure)
             for p in ps.parameters:
                 out.append(ParameterAssignment(comp.name, b.prefix + p.name, p.type, p.value, p.unit,
-                                               f"{ps.origin or structure.origin}: binding of component {comp.name!r}"))
+                                               f"{ps.origin or structure.origin}: binding of component {comp.name!r}",
+                                               unit_definition=unit_of(ps, p)))
     aliases = structure.system.aliases
     for b in structure.system.parameter_bindings:
         ps = _binding_set(b, structure)
@@ -1707,10 +1857,12 @@ def binding_assignments(structure: SystemStructure) -> List[ParameterAssignment]
                     if lt is not None and p.type == "Real":
                         value = lt.factor * float(value) + lt.offset
                     out.append(ParameterAssignment(comp, var, p.type, value, p.unit,
-                                                   f"{ps.origin or structure.origin}: {what}, through {name}"))
+                                                   f"{ps.origin or structure.origin}: {what}, through {name}",
+                                                   unit_definition=unit_of(ps, p)))
                 continue
             comp, var = split_hierarchical_name(name, names)
-            out.append(ParameterAssignment(comp, var, p.type, p.value, p.unit, f"{ps.origin or structure.origin}: {what}"))
+            out.append(ParameterAssignment(comp, var, p.type, p.value, p.unit, f"{ps.origin or structure.origin}: {what}",
+                                           unit_definition=unit_of(ps, p)))
     return out
 
 

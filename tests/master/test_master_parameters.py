@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from cosim import ParameterBindingError, SSPError, Simulation, simulate_ssp
-from cosim.ssp import Parameter, ParameterBinding, ParameterSet
+from cosim.ssp import Parameter, ParameterBinding, ParameterSet, Unit
 
 H = 1e-3
 
@@ -149,13 +149,25 @@ class TestStartValues:
         with pytest.raises(ParameterBindingError, match=pattern):
             Simulation(make_ssp({"disc": fmus["discrete"]}), start_values=values)
 
-    def test_ssv_unit_must_match(self, make_ssp, fmus):
+    def test_ssv_units_are_converted_checked_or_warned(self, make_ssp, fmus):
+        """A value in another unit of the same quantity is converted (0.002 m -> 2 mm, the FMU defines
+        both); another quantity is refused; a unit nobody defines is applied unconverted, with a warning."""
         comps = {"gain": fmus["gain_mm"]}
-        good = ParameterSet("g", [Parameter("bias", "Real", 1.0, unit="mm")])
-        bad = ParameterSet("b", [Parameter("bias", "Real", 0.001, unit="m")])
-        with Simulation(make_ssp(comps, bindings={"gain": [ParameterBinding(parameter_set=good)]})):
-            pass
-        with pytest.raises(ParameterBindingError, match=r"gain\.bias is in 'mm' but the value is given in 'm'"):
+        cases = {
+            "same unit": (ParameterSet("g", [Parameter("bias", "Real", 1.0, unit="mm")]), 1.0),
+            "converted": (ParameterSet("c", [Parameter("bias", "Real", 0.002, unit="m")]), 2.0),
+            "set's own unit": (ParameterSet("k", [Parameter("bias", "Real", 3.0, unit="km")],
+                                            units=[Unit("km", m=1, factor=1000.0)]), 3.0e6),
+            "undefined": (ParameterSet("u", [Parameter("bias", "Real", 4.0, unit="[mm]")]), 4.0),
+        }
+        for label, (ps, expected) in cases.items():
+            with Simulation(make_ssp(comps, bindings={"gain": [ParameterBinding(parameter_set=ps)]})) as sim:
+                assert sim.get_value("gain.bias") == pytest.approx(expected, rel=1e-15), label
+                noted = [w for w in sim.warnings if "no definition of '[mm]'" in w]
+                assert bool(noted) == (label == "undefined"), (label, sim.warnings)
+        bad = ParameterSet("b", [Parameter("bias", "Real", 1.0, unit="s")], units=[Unit("s", s=1)])
+        with pytest.raises(ParameterBindingError, match=r"gain\.bias is in 'mm' but the value is given in 's', which "
+                                                        r"is not the same quantity"):
             Simulation(make_ssp(comps, bindings={"gain": [ParameterBinding(parameter_set=bad)]}))
 
 
