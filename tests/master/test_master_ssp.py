@@ -208,8 +208,9 @@ class TestUnsupported:
     @pytest.mark.parametrize("inner, element", [
         pytest.param('<ssd:Elements><ssd:SignalDictionaryReference name="d" dictionary="x"/></ssd:Elements>',
                      "ssd:SignalDictionaryReference", id="signal-dictionary"),
-        pytest.param('<ssd:ParameterBindings><ssd:ParameterBinding source="a.ssv"><ssd:ParameterMapping source="m.ssm"/>'
-                     '</ssd:ParameterBinding></ssd:ParameterBindings>', "ssd:ParameterMapping", id="parameter-mapping"),
+        pytest.param('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterMapping type="text/csv" '
+                     'source="m.csv"/></ssd:ParameterBinding></ssd:ParameterBindings>', "ssd:ParameterMapping",
+                     id="parameter-mapping-of-another-type"),
     ])
     def test_refused_with_file_element_and_line(self, tmp_path, inner, element):
         ssd = ('<?xml version="1.0"?>\n<ssd:SystemStructureDescription xmlns:ssd="%s" xmlns:ssc="%s" version="1.0" '
