@@ -418,6 +418,9 @@ def _add_run(sub) -> argparse.ArgumentParser:
                         "see benchmarks/README.md)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: on for runs longer than ~2 s when stderr is a terminal)")
+    p.add_argument("--tolerance", type=_positive_float, metavar="TOL",
+                   help="tolerance passed to every co-simulation FMU's fmi2SetupExperiment (default: each FMU's "
+                        "own DefaultExperiment tolerance, as fmpy passes it)")
     p.add_argument("--strict", action="store_true",
                    help="refuse unconnected inputs that have no value set and SSD parameter names that match "
                         "no variable (default: report them and go on; the default system leaves "
@@ -477,14 +480,20 @@ def _cmd_run(args) -> int:
                      stop_time=args.stop_time, parameter_set=args.parameter_set or None,
                      start_values=start_values, output=outputs, recorders=recorders, record=False,
                      strict=args.strict, out_of_process=args.out_of_process or None,
-                     model_exchange=_model_exchange_option(args.model_exchange))
+                     model_exchange=_model_exchange_option(args.model_exchange), tolerance=args.tolerance)
     stop = args.stop_time if args.stop_time is not None else (sim.stop_time if sim.stop_time is not None else 1.0)
+    try:
+        sim._check_on_grid(stop, "the stop time")
+    except ValueError as e:
+        sim.close()
+        raise UsageError(str(e).replace("Give one of them", "Give one of them (--stop-time)")
+                         .replace("or a step", "or a step (--step)")) from None
     comps = ", ".join(f"{c.name} ({Path(c.source).name})" for c in sim.structure.system.components)
     _say(f"system      {_rel(runnable.path)}{'  [' + runnable.ssd_name + ']' if runnable.ssd_name else ''}: "
          f"{comps}")
     order = " -> ".join(sim.order) if sim.scheme == "gauss-seidel" else ", ".join(sim.order) + " (all at once)"
     _say(f"experiment  t = {sim.start_time:g} .. {stop:g} s, h = {sim.step_size:g} s "
-         f"({1.0 / sim.step_size:g} Hz), {sim.scheme}: {order}")
+         f"({1.0 / sim.step_size:g} Hz; {sim.step_size_source}), {sim.scheme}: {order}")
     if args.parameter_set or start_values:
         _say("parameters  " + ", ".join([f"set {s}" for s in args.parameter_set]
                                         + [f"{k}={v}" for k, v in start_values.items()]))
@@ -513,6 +522,8 @@ def _cmd_run(args) -> int:
     finally:
         sim.close()
     n = sim.step_index
+    if sim.terminated_by is not None:
+        _say(f"stopped     {sim.terminated_by}: the run ends there, every row up to it kept")
     _say(f"done        {n} steps to t = {sim.time:g} s in {t_steps:.2f} s wall "
          f"({1e6 * t_steps / max(n, 1):.0f} us/step; initialization {t_init:.2f} s)")
     _print_final_values(summary)

@@ -344,6 +344,10 @@ class FMI3Instance(FMUInstance):
         self.lifecycle.append("fmi3InstantiateCoSimulation")
         self.state = INSTANTIATED
 
+    def asks_to_terminate(self) -> bool:
+        """``terminateSimulation`` of the last ``fmi3DoStep`` (which the adapter reported as a discard)."""
+        return bool(self._step_flags[1].value)
+
     def _fmi2_functions(self) -> Dict[str, Any]:
         f3, inst = self.fmi3, self.component
         flags, refs = self._step_flags, self._step_refs

@@ -225,6 +225,19 @@ class FMUInstance:
         self.mark_failed(status)
         raise FMICallError(self.name, function, status, time, self.log_lines(), step_index=step_index)
 
+    def asks_to_terminate(self) -> bool:
+        """After a discarded ``fmi2DoStep``: does the FMU ask to end the simulation?
+        (``fmi2GetBooleanStatus(fmi2Terminated)``, FMI 2.0 section 4.2.3.)"""
+        f = self.functions.get("fmi2GetBooleanStatus")
+        if f is None or self.component is None:
+            return False
+        value = ctypes.c_int(0)
+        try:
+            status = f(self.component, 3, ctypes.byref(value))  # fmi2Terminated
+        except Exception:  # an FMU without the function, or one that refuses the call
+            return False
+        return status <= 1 and bool(value.value)
+
     def mark_failed(self, status: int) -> None:
         """Move to the FMI state a failing status leaves the instance in."""
         if status == 2:
@@ -234,10 +247,12 @@ class FMUInstance:
         elif status >= 4:
             self.state = FATAL
 
-    def setup_experiment(self, start_time: float, stop_time: Optional[float] = None) -> None:
-        """``fmi2SetupExperiment`` (no tolerance; stop time defined if given)."""
-        self.call("fmi2SetupExperiment", 0, 0.0, float(start_time), 0 if stop_time is None else 1,
-                  0.0 if stop_time is None else float(stop_time), time=start_time)
+    def setup_experiment(self, start_time: float, stop_time: Optional[float] = None,
+                         tolerance: Optional[float] = None) -> None:
+        """``fmi2SetupExperiment``: the tolerance and the stop time defined if given."""
+        self.call("fmi2SetupExperiment", 0 if tolerance is None else 1, 0.0 if tolerance is None else float(tolerance),
+                  float(start_time), 0 if stop_time is None else 1, 0.0 if stop_time is None else float(stop_time),
+                  time=start_time)
 
     def enter_initialization_mode(self, time: Optional[float] = None) -> None:
         """``fmi2EnterInitializationMode``."""

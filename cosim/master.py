@@ -95,6 +95,7 @@ import shutil
 import sys
 import tempfile
 import weakref
+from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
@@ -155,6 +156,20 @@ def _normalize_scheme(scheme: str) -> str:
     if s is None:
         raise ValueError(f"unknown scheme {scheme!r}; choose one of {SCHEMES}")
     return s
+
+
+@dataclass(frozen=True)
+class TerminationRequest:
+    """An FMU's request to end the simulation: who, when, and the FMU's last log line."""
+
+    component: str
+    time: float
+    step_index: int
+    message: str = ""
+
+    def __str__(self) -> str:
+        return (f"component {self.component!r} asked to end the simulation at t = {self.time!r} s"
+                + (f" ({self.message})" if self.message else ""))
 
 
 class _Port:
@@ -233,6 +248,12 @@ class Simulation:
         SSD annotation), True (the annotation's or the defaults) or False (co-simulation
         for an FMU that offers both, whatever the annotation says). Components whose FMU
         offers model exchange only are integrated in any case.
+    tolerance : float, optional
+        Passed to every co-simulation FMU's ``fmi2SetupExperiment`` (``toleranceDefined``);
+        default: each FMU's ``DefaultExperiment`` tolerance if it states one (as fmpy does),
+        else none. The step size, if not given, is the SSD's (annotations), else the
+        smallest ``DefaultExperiment`` step of the co-simulation FMUs, else
+        :data:`DEFAULT_STEP_SIZE` (:attr:`step_size_source` says which).
 
     Attributes
     ----------
@@ -269,13 +290,21 @@ class Simulation:
                  record: bool = True, decimation: int = 1, strict: bool = False,
                  ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
                  kernel: Optional[bool] = None, out_of_process=None,
-                 model_exchange: Optional[Mapping[str, Any]] = None):
+                 model_exchange: Optional[Mapping[str, Any]] = None, tolerance: Optional[float] = None):
         self._model_exchange_option = dict(model_exchange or {})
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
         settings = self.structure.settings
         de = self.structure.default_experiment
-        self.step_size = float(step_size if step_size is not None else (settings.step_size or DEFAULT_STEP_SIZE))
+        if tolerance is not None and not (tolerance > 0 and math.isfinite(tolerance)):
+            raise ValueError(f"tolerance must be a positive number, not {tolerance!r}")
+        self._tolerance_option = None if tolerance is None else float(tolerance)
+        if step_size is not None:
+            self.step_size, self.step_size_source = float(step_size), "as given"
+        elif settings.step_size is not None:
+            self.step_size, self.step_size_source = float(settings.step_size), f"from the SSD ({settings.step_size_source})"
+        else:  # provisional: the FMUs' default experiments decide once they are read (_setup)
+            self.step_size, self.step_size_source = DEFAULT_STEP_SIZE, "the master's default"  # provisional
         if not (self.step_size > 0 and math.isfinite(self.step_size)):
             raise ValueError(f"step_size must be a positive number of seconds, not {self.step_size!r}")
         self.scheme = _normalize_scheme(scheme or settings.scheme or "gauss-seidel")
@@ -300,11 +329,16 @@ class Simulation:
         self._b = h.numerator * (self._den // h.denominator)
         self._k = 0
         self._state = "created"
+        #: set when an FMU asked to end the simulation (its doStep discarded with fmi2Terminated): the run
+        #: ended there, cleanly, with every row up to that point
+        self.terminated_by: Optional[TerminationRequest] = None
         self._instances: List[FMUInstance] = []
         self._workdir = tempfile.mkdtemp(prefix="cosim-")
         self._finalizer = weakref.finalize(self, _remove_workdir, self._workdir)
         try:
             self._setup(order, settings, parameter_set, start_values)
+            if self.step_size_source == "the master's default":
+                self._step_from_fmus()
             self._setup_out_of_process(out_of_process if out_of_process is not None else settings.out_of_process,
                                        "out_of_process" if out_of_process is not None else
                                        f"the SSD's OutOfProcess annotation ({self.structure.origin})")
@@ -320,6 +354,44 @@ class Simulation:
             raise
 
     # ------------------------------------------------------------------ set-up
+    def _step_from_fmus(self) -> None:
+        """No step given and none in the SSD: the smallest step the co-simulation FMUs' default
+        experiments state, else :data:`DEFAULT_STEP_SIZE`."""
+        steps = {}
+        for name, md in self.model_descriptions.items():
+            de = getattr(md, "defaultExperiment", None)
+            h = getattr(de, "stepSize", None) if de is not None else None
+            if h is not None and name not in self.model_exchange:
+                try:
+                    h = float(h)
+                except (TypeError, ValueError):
+                    continue
+                if h > 0 and math.isfinite(h):
+                    steps[name] = h
+        if not steps:
+            return
+        name = min(steps, key=steps.get)
+        self.step_size = steps[name]
+        self.step_size_source = (f"from the default experiment of {name!r}" if len(steps) == 1 else
+                                 f"the smallest of the FMUs' default experiments ({name!r})")
+        t0, h = _decimal_fraction(self.start_time), _decimal_fraction(self.step_size)
+        self._den = math.lcm(t0.denominator, h.denominator)
+        self._a = t0.numerator * (self._den // t0.denominator)
+        self._b = h.numerator * (self._den // h.denominator)
+
+    def tolerance_of(self, component: str) -> Optional[float]:
+        """The tolerance passed to ``fmi2SetupExperiment`` of a component: the ``tolerance``
+        given, else the FMU's ``DefaultExperiment`` tolerance (as fmpy passes it), else none."""
+        if self._tolerance_option is not None:
+            return self._tolerance_option
+        de = getattr(self.model_descriptions[component], "defaultExperiment", None)
+        tol = getattr(de, "tolerance", None) if de is not None else None
+        try:
+            tol = None if tol is None else float(tol)
+        except (TypeError, ValueError):
+            return None
+        return tol if tol is not None and tol > 0 and math.isfinite(tol) else None
+
     def _setup(self, order, settings, parameter_set, start_values) -> None:
         system = self.structure.system
         if not system.components:
@@ -718,8 +790,8 @@ class Simulation:
             else:
                 self._bus[:] = 0.0
             self._apply_values()
-            for inst in self._instances:
-                inst.setup_experiment(t0, self._fmu_stop_time)
+            for inst, name in zip(self._instances, self.component_names):
+                inst.setup_experiment(t0, self._fmu_stop_time, tolerance=self.tolerance_of(name))
             for inst in self._instances:
                 inst.enter_initialization_mode(t0)
             self._initial_exchange()
@@ -1012,6 +1084,8 @@ class Simulation:
         n_steps = int(n_steps)
         if n_steps < 0:
             raise ValueError("n_steps must be >= 0")
+        if self.terminated_by is not None:  # an FMU ended the run: nothing more to step
+            return self.time
         self.initialize()
         install_log_dispatcher()
         for o in self._observers:
@@ -1036,6 +1110,16 @@ class Simulation:
         except _Failed as f:
             inst = self._instances[f.index]
             inst.mark_failed(f.status)
+            if f.status == 2 and f.function == "fmi2DoStep" and inst.asks_to_terminate():
+                # FMI 2.0 4.2.3: a discarded step with fmi2Terminated is the FMU ending the simulation, not an
+                # error (fmpy stops there too): the rows up to t_k are the run
+                lines = inst.log_lines()
+                self.terminated_by = TerminationRequest(inst.name, self.time_of(f.k), f.k,
+                                                        lines[-1] if lines else "")
+                _log.info("component %s asked to end the simulation at t = %r s", inst.name, self.time_of(f.k))
+                for o in self._observers:
+                    o.flush()
+                return self.time
             self._raise_failure(FMICallError(inst.name, f.function, f.status, self.time_of(f.k), inst.log_lines(),
                                              step_index=f.k))
         except BaseException:
@@ -1066,10 +1150,32 @@ class Simulation:
         return self.advance(n, progress)
 
     def run(self, stop_time: Optional[float] = None, progress: Optional[bool] = None) -> Optional[np.ndarray]:
-        """Step to ``stop_time`` (default: the constructor's or the SSD's, else 1 s); return :attr:`result`."""
+        """Step to ``stop_time`` (default: the constructor's or the SSD's, else 1 s); return :attr:`result`.
+
+        Raises
+        ------
+        ValueError
+            If the stop time asked for (here, to the constructor or in the SSD) is not a
+            communication point ``t_0 + k h`` (the run would end elsewhere); the message
+            gives the nearest ones. Without any, the run goes to the first point at or
+            after 1 s.
+        """
         stop = stop_time if stop_time is not None else (self.stop_time if self.stop_time is not None else 1.0)
+        if stop_time is not None or self.stop_time is not None:  # a stop time someone asked for (not our 1 s)
+            self._check_on_grid(stop, "stop time")
         self.step_until(stop, progress)
         return self.result
+
+    def _check_on_grid(self, time: float, what: str) -> None:
+        k = (_decimal_fraction(time) * self._den - self._a) / self._b  # exact
+        nearest = round(k)
+        if abs(k - nearest) <= Fraction(1, 10 ** 9):
+            return
+        lo, hi = math.floor(k), math.ceil(k)
+        raise ValueError(f"{what} {time!r} s is not a communication point of this run (t_0 = {self.start_time!r} s, "
+                         f"step {self.step_size!r} s, {self.step_size_source}): the nearest are "
+                         f"{self.time_of(lo)!r} s and {self.time_of(hi)!r} s. Give one of them, or a step that "
+                         f"divides {time!r} - {self.start_time!r} s")
 
     # ------------------------------------------------------------------ values at run time
     def _resolve_name(self, name: str) -> Tuple[Optional[str], str]:
@@ -1157,6 +1263,10 @@ class Simulation:
             self._parameter_set_spec = parameter_set
         self._resolve_values(load_parameter_sets(self._parameter_set_spec, self.package))
         self._check_unconnected()
+        self.terminated_by = None
+        for inst in self._instances:
+            if getattr(inst, "_terminate_request", None) is not None:
+                inst._terminate_request = None
         for o in self._observers:
             o.simulation_reset()
         if self._state == "created":
@@ -1222,7 +1332,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
                  start_time: Optional[float] = None, recorders: Sequence[Observer] = (), decimation: int = 1,
                  order: Optional[Sequence[str]] = None, strict: bool = False, progress: bool = False,
                  ssd_name: Optional[str] = None, out_of_process=None,
-                 model_exchange: Optional[Mapping[str, Any]] = None) -> np.ndarray:
+                 model_exchange: Optional[Mapping[str, Any]] = None, tolerance: Optional[float] = None) -> np.ndarray:
     """Simulate an SSP system and return the results (FMPy-style).
 
     Parameters
@@ -1259,6 +1369,9 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
         Components to run in child processes of their own (see :class:`Simulation`).
     model_exchange : dict, optional
         Components to run as FMI 2.0 model exchange, and how (see :class:`Simulation`).
+    tolerance : float, optional
+        Passed to every co-simulation FMU's ``fmi2SetupExperiment`` (default: each FMU's
+        own ``DefaultExperiment`` tolerance, as fmpy does).
 
     Returns
     -------
@@ -1287,7 +1400,8 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     sim = Simulation(ssp, step_size=step_size, scheme=scheme, order=order, start_time=start_time,
                      stop_time=stop_time, parameter_set=parameter_set, start_values=start_values, output=output,
                      recorders=recorders, decimation=decimation, strict=strict, ssd_name=ssd_name,
-                     progress=progress, out_of_process=out_of_process, model_exchange=model_exchange)
+                     progress=progress, out_of_process=out_of_process, model_exchange=model_exchange,
+                     tolerance=tolerance)
     try:
         return sim.run()
     finally:

@@ -211,7 +211,9 @@ def component_settings(component, model_description, option=None) -> Optional[Mo
     option : dict, bool or None
         The master's ``model_exchange[component]``: settings (override the annotation's),
         True (the annotation's or the defaults), False (co-simulation even if the
-        annotation asks), None (the annotation decides).
+        annotation asks), None (the annotation decides, else the component's SSP
+        ``implementation``: ``"ModelExchange"`` asks for model exchange,
+        ``"CoSimulation"`` for co-simulation, ``"any"`` lets the FMU's kinds decide).
 
     Raises
     ------
@@ -224,7 +226,10 @@ def component_settings(component, model_description, option=None) -> Optional[Mo
         if option is False:
             asked, settings = False, None
         elif option is None:
-            asked, settings = ann is not None, ann
+            implementation = getattr(component, "implementation", "any")
+            asked, settings = ann is not None or implementation == "ModelExchange", ann
+            if implementation == "CoSimulation" and ann is None:
+                option = False  # the SSD asks for co-simulation: refused below for an ME-only FMU
         elif option is True:
             asked, settings = True, ann or ModelExchangeSettings()
         elif isinstance(option, Mapping):
@@ -237,17 +242,19 @@ def component_settings(component, model_description, option=None) -> Optional[Mo
         raise CosimError(str(e)) from None
     if md.modelExchange is None:
         if asked:
-            raise CosimError(f"component {component.name!r}: model exchange was asked for "
-                             f"({'the model_exchange option' if option is not None else 'its SSD annotation'}), but "
+            by = ("the model_exchange option" if option is not None else
+                  "its SSD annotation" if ann is not None else "its SSD implementation=\"ModelExchange\"")
+            raise CosimError(f"component {component.name!r}: model exchange was asked for ({by}), but "
                              f"{component.source} offers co-simulation only; drop the request or use an FMU with "
                              "a ModelExchange interface")
         return None
     if md.coSimulation is None:
         if option is False:
             raise CosimError(f"component {component.name!r}: co-simulation was asked for (model_exchange option "
-                             f"False), but {component.source} offers model exchange only")
+                             f"False, or its SSD implementation=\"CoSimulation\"), but {component.source} offers "
+                             "model exchange only")
         return settings or ModelExchangeSettings()
-    return settings if asked else None
+    return (settings or ModelExchangeSettings()) if asked else None
 
 
 class _Refused(Exception):
@@ -324,6 +331,10 @@ class ModelExchangeInstance(FMUInstance):
     def _refuse(self, function: str, text: str, status: int = 3):
         raise _Refused(function, status, f"{self.name}: {text}")
 
+    def asks_to_terminate(self) -> bool:
+        """The FMU asked to end the simulation (terminateSimulation) in the last doStep."""
+        return getattr(self, "_terminate_request", None) is not None
+
     # ------------------------------------------------------------------ lifecycle
     def instantiate(self) -> None:
         """Load the library (FMPy's ``FMU2Model``) and ``fmi2Instantiate`` as model exchange."""
@@ -369,8 +380,10 @@ class ModelExchangeInstance(FMUInstance):
             "fmi2Reset": self._reset,
         })
 
-    def setup_experiment(self, start_time: float, stop_time: Optional[float] = None) -> None:
-        """``fmi2SetupExperiment``; the adapter's time starts there."""
+    def setup_experiment(self, start_time: float, stop_time: Optional[float] = None,
+                         tolerance: Optional[float] = None) -> None:
+        """``fmi2SetupExperiment``; the adapter's time starts there. The tolerance given is the
+        co-simulation one and not used: the master's integrator has its own (``rtol``)."""
         tol = self.settings.rtol if self.settings.solver == "cvode" else 0.0
         self.call("fmi2SetupExperiment", 1 if self.settings.solver == "cvode" else 0, tol, float(start_time),
                   0 if stop_time is None else 1, 0.0 if stop_time is None else float(stop_time), time=start_time)
@@ -482,10 +495,10 @@ class ModelExchangeInstance(FMUInstance):
         for _ in range(self.settings.max_event_iterations):
             info = self._new_discrete_states()
             if info.terminateSimulation:
+                self._terminate_request = t
                 self._refuse("fmi2NewDiscreteStates",
                              f"the FMU asked to terminate the simulation (terminateSimulation) at the {kind} event "
-                             f"at t = {t!r} s; a master run cannot end early at an FMU's request (feature not "
-                             "supported): the results up to the last communication point are kept")
+                             f"at t = {t!r} s: the run ends at the last communication point", status=2)
             if not info.newDiscreteStatesNeeded:
                 break
         else:
@@ -621,10 +634,10 @@ class ModelExchangeInstance(FMUInstance):
                 if self._step_events:
                     enter, terminate = self._completed_integrator_step()
                     if terminate:
+                        self._terminate_request = t_cur
                         self._refuse("fmi2CompletedIntegratorStep",
                                      f"the FMU asked to terminate the simulation (terminateSimulation) at t = "
-                                     f"{t_cur!r} s; not supported: the results up to the last communication point "
-                                     "are kept")
+                                     f"{t_cur!r} s: the run ends at the last communication point", status=2)
                     if enter:
                         x = self._handle_event(t_cur, x, "step", events)
                         events += 1
@@ -730,8 +743,10 @@ class ModelExchangeInstance(FMUInstance):
             if self._step_events:
                 enter, terminate = self._completed_integrator_step()
                 if terminate:
+                    self._terminate_request = t_cur
                     self._refuse("fmi2CompletedIntegratorStep", f"the FMU asked to terminate the simulation "
-                                 f"(terminateSimulation) at t = {t_cur!r} s; not supported")
+                                 f"(terminateSimulation) at t = {t_cur!r} s: the run ends at the last communication "
+                                 "point", status=2)
                 if enter:
                     x = self._handle_event(t_cur, x, "step", events)
                     events, handled = events + 1, True

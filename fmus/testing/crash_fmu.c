@@ -13,8 +13,11 @@
  *                               currentCommunicationPoint >= crash_time - h/2:
  *                               0 nothing (a healthy FMU), 1 segfault (a write through a
  *                               null pointer), 2 exit(3), 3 hang (sleep forever),
- *                               4 abort()
+ *                               4 abort(), 5 ask to end the simulation (the step returns
+ *                               fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) is
+ *                               true from then on, as FMI 2.0 section 4.2.3 has it)
  *     4  steps       output     Integer: doSteps completed
+ *     5  tolerance   output     Real: the tolerance fmi2SetupExperiment was given, -1 if none
  *
  * So with crash_time on the communication grid, the last completed communication
  * point is t = crash_time. Everything else follows the FMI 2.0 calling sequence
@@ -32,8 +35,8 @@
 #endif
 
 typedef struct {
-    double u, y, crash_time;
-    int crash_mode, steps;
+    double u, y, crash_time, tolerance;
+    int crash_mode, steps, terminated;
     fmi2CallbackFunctions cb;
     char *name;
 } Crash;
@@ -64,6 +67,7 @@ FMI2_Export fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     c = (Crash *)calloc(1, sizeof *c);
     if (!c)
         return NULL;
+    c->tolerance = -1.0;
     memcpy(&c->cb, functions, sizeof c->cb);
     c->name = (char *)malloc(strlen(instanceName ? instanceName : "") + 1);
     if (c->name)
@@ -86,10 +90,12 @@ FMI2_Export fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size
     return fmi2OK;
 }
 
-FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fmi2Real t0,
+FMI2_Export fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean td, fmi2Real tol, fmi2Real t0,
                                            fmi2Boolean sd, fmi2Real t1)
 {
-    (void)c, (void)td, (void)tol, (void)t0, (void)sd, (void)t1;
+    Crash *c = (Crash *)comp;
+    (void)t0, (void)sd, (void)t1;
+    c->tolerance = td ? tol : -1.0;
     return fmi2OK;
 }
 
@@ -98,8 +104,8 @@ FMI2_Export fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; r
 FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component comp)
 {
     Crash *c = (Crash *)comp;
-    if (c->crash_mode < 0 || c->crash_mode > 4) {
-        say(c, fmi2Error, "crash_mode must be 0 (none), 1 (segfault), 2 (exit), 3 (hang) or 4 (abort)");
+    if (c->crash_mode < 0 || c->crash_mode > 5) {
+        say(c, fmi2Error, "crash_mode must be 0 (none), 1 (segfault), 2 (exit), 3 (hang), 4 (abort) or 5 (stop)");
         return fmi2Error;
     }
     c->y = c->u;
@@ -112,7 +118,8 @@ FMI2_Export fmi2Status fmi2Reset(fmi2Component comp)
 {
     Crash *c = (Crash *)comp;
     c->u = c->y = c->crash_time = 0.0;
-    c->crash_mode = c->steps = 0;
+    c->tolerance = -1.0;
+    c->crash_mode = c->steps = c->terminated = 0;
     return fmi2OK;
 }
 
@@ -124,6 +131,7 @@ FMI2_Export fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference 
         case 0: v[i] = c->u; break;
         case 1: v[i] = c->y; break;
         case 2: v[i] = c->crash_time; break;
+        case 5: v[i] = c->tolerance; break;
         default: say(c, fmi2Error, "fmi2GetReal: unknown value reference"); return fmi2Error;
         }
     }
@@ -219,6 +227,10 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fm
         case 2: exit(3);
         case 3: for (;;) sleep(1);
         case 4: abort();
+        case 5:
+            c->terminated = 1;
+            say(c, fmi2Discard, "the simulation is over: the FMU asks to end it (fmi2Terminated)");
+            return fmi2Discard;
         default: break;
         }
     }
@@ -287,10 +299,14 @@ FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKin
     (void)k, (void)v;
     UNSUPPORTED(c, "fmi2GetIntegerStatus");
 }
-FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v)
+FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component comp, const fmi2StatusKind k, fmi2Boolean *v)
 {
-    (void)k, (void)v;
-    UNSUPPORTED(c, "fmi2GetBooleanStatus");
+    Crash *c = (Crash *)comp;
+    if (k == fmi2Terminated && v) {
+        *v = c->terminated ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    UNSUPPORTED(c, "fmi2GetBooleanStatus (other than fmi2Terminated)");
 }
 FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind k, fmi2String *v)
 {

@@ -151,15 +151,17 @@ def test_model_exchange_asked_for_a_co_simulation_only_fmu_is_refused(make_ssp, 
 
 
 @pytest.mark.parametrize("solver", ["fixed-step", "cvode"])
-def test_terminate_simulation_is_refused_with_the_results_kept(make_ssp, balls, solver):
+def test_terminate_simulation_ends_the_run_with_the_results_kept(make_ssp, balls, solver):
+    """terminateSimulation at the second bounce: the run ends at the last communication point before it,
+    cleanly (no error), the request named in ``terminated_by``."""
     bounces, _, _ = analytic()
     sim = _sim(make_ssp, balls["me"], start_values={"ball.terminate_after": 2},
                model_exchange={"ball": {"solver": solver}})
-    with pytest.raises(FMICallError) as info:
-        sim.run()
-    e = info.value
-    assert e.component == "ball" and "terminateSimulation" in str(e) and "not supported" in str(e)
-    assert e.result["time"][-1] == pytest.approx(math.floor(bounces[1] / STEP) * STEP, abs=1e-12)
+    res = sim.run()
+    req = sim.terminated_by
+    assert req is not None and req.component == "ball" and "terminateSimulation" in req.message
+    last = math.floor(bounces[1] / STEP) * STEP
+    assert res["time"][-1] == pytest.approx(last, abs=1e-12) and req.time == pytest.approx(last, abs=1e-12)
     sim.close()
 
 
@@ -289,8 +291,40 @@ def test_the_native_model_exchange_layer_refuses_calls_out_of_order(balls, tmp_p
 def test_a_time_event_on_or_off_the_grid_is_handled_once_at_its_time(make_ssp, balls, solver, step, kick):
     """Three steps of 0.1 s end at 0.30000000000000004: a kick at 0.3 is still handled there, once."""
     path = make_ssp({"ball": balls["me"]}, step_size=step)
-    with cosim.Simulation(path, stop_time=1.0, start_values={"ball.kick.time": kick},
+    stop = math.floor(1.0 / step + 1e-9) * step  # about 1 s, on the grid (0.999 s for steps of 3 ms)
+    with cosim.Simulation(path, stop_time=stop, start_values={"ball.kick.time": kick},
                           model_exchange={"ball": {"solver": solver, "substeps": 3}}) as sim:
         sim.run()
         timed = [t for t, k in sim._instances[0].events if k == "time"]
     assert len(timed) == 1 and timed[0] == pytest.approx(kick, abs=1e-15)
+
+
+@pytest.mark.parametrize("implementation, kinds, expected", [
+    ("ModelExchange", ("cs", "me"), "me"),
+    ("CoSimulation", ("cs", "me"), "cs"),
+    ("any", ("cs", "me"), "cs"),
+    ("any", ("me",), "me"),
+    ("ModelExchange", ("cs",), "refused"),
+    ("CoSimulation", ("me",), "refused"),
+])
+def test_the_components_ssp_implementation_is_honoured(implementation, kinds, expected):
+    """SSP's Component/@implementation picks the FMU's interface (unless an annotation or the
+    model_exchange option says otherwise); asking for one the FMU lacks is refused, naming it."""
+    from types import SimpleNamespace
+
+    from cosim.errors import CosimError
+    from cosim.model_exchange import ModelExchangeSettings, component_settings
+    from cosim.ssp import Component
+
+    comp = Component("c", "resources/c.fmu", implementation=implementation)
+    md = SimpleNamespace(coSimulation=object() if "cs" in kinds else None,
+                         modelExchange=object() if "me" in kinds else None)
+    if expected == "refused":
+        with pytest.raises(CosimError, match=r"component 'c'.*implementation=\"" + implementation):
+            component_settings(comp, md)
+        return
+    got = component_settings(comp, md)
+    assert isinstance(got, ModelExchangeSettings) if expected == "me" else got is None
+    if "cs" in kinds and "me" in kinds:  # the master's option still wins
+        assert component_settings(comp, md, False) is None
+        assert isinstance(component_settings(comp, md, True), ModelExchangeSettings)

@@ -3,7 +3,8 @@
 :func:`build_crash_fmu` compiles it with :mod:`cosim.native` (cached) and packs it with
 the model description below into ``CrashTest.fmu``. Its variables are those of the C
 file's header comment; ``crash_mode`` 1 segfaults, 2 calls ``exit(3)``, 3 hangs, 4
-aborts, in the first step that starts at or after ``crash_time``.
+aborts, 5 asks to end the simulation, in the first step that starts at or after
+``crash_time``. Its default experiment states a tolerance (1e-7), which it reports.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
 CRASH_SOURCE = REPO / "fmus" / "testing" / "crash_fmu.c"
-MODES = {"none": 0, "segfault": 1, "exit": 2, "hang": 3, "abort": 4}
+MODES = {"none": 0, "segfault": 1, "exit": 2, "hang": 3, "abort": 4, "stop": 5}
 
 #: the test system of conftest.py
 STEP = 1e-3
@@ -26,6 +27,7 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
     description="Passes u to y (y after a step = u set before it) and crashes on request (tests of out-of-process components)"
     generationTool="stewart-cosim tests" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="CrashTest" canHandleVariableCommunicationStepSize="true"/>
+  <DefaultExperiment tolerance="1e-07"/>
   <ModelVariables>
     <ScalarVariable name="u" valueReference="0" causality="input" variability="continuous">
       <Real start="0"/></ScalarVariable>
@@ -34,17 +36,21 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
     <ScalarVariable name="crash_time" valueReference="2" causality="parameter" variability="fixed"
         description="start of the step that misbehaves [s]"><Real start="0"/></ScalarVariable>
     <ScalarVariable name="crash_mode" valueReference="3" causality="parameter" variability="fixed"
-        description="0 none, 1 segfault, 2 exit(3), 3 hang, 4 abort"><Integer start="0"/></ScalarVariable>
+        description="0 none, 1 segfault, 2 exit(3), 3 hang, 4 abort, 5 ask to end the simulation"><Integer start="0"/></ScalarVariable>
     <ScalarVariable name="steps" valueReference="4" causality="output" variability="discrete" initial="exact">
       <Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="tolerance" valueReference="5" causality="output" variability="discrete" initial="calculated"
+        description="the tolerance fmi2SetupExperiment was given, -1 if none"><Real/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
       <Unknown index="2" dependencies=""/>
       <Unknown index="5" dependencies=""/>
+      <Unknown index="6" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="2" dependencies="1"/>
+      <Unknown index="6" dependencies=""/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -106,7 +106,8 @@ def test_build_then_run_closed_loop_at_2khz(default_system, tmp_path):
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "2000 steps to t = 1 s" in run.stdout
-    assert "h = 0.0005 s (2000 Hz), gauss-seidel: plant -> controller -> excitation" in run.stdout
+    assert ("h = 0.0005 s (2000 Hz; from the SSD (org.stewart-cosim)), gauss-seidel: plant -> controller -> "
+            "excitation") in run.stdout
     res = read_csv(tmp_path / "build" / "results" / "run.csv")
     assert len(res) == 2001
     assert np.array_equal(res["time"], np.arange(2001) / 2000)
