@@ -254,7 +254,7 @@ class LADRC(ArraySlave):
                 self._ctrl.set_tuning(*(v[self.v[k]] for k in TUNABLE))
                 self.tuned = False
             return self._ctrl.fmu_step(t, h, *self._step_addresses)
-        if abs(h - self._h) > 1e-9 * self._h:
+        if not abs(h - self._h) <= 1e-9 * self._h:  # also refuses a NaN step
             return (f"communication step {h!r} s at t = {t:.6g} s differs from the controller's sample period "
                     f"sample_period = {self._h!r} s; run the master at {self._h!r} s or set sample_period "
                     "(the controller is a sampled-data law designed for one period)")
@@ -266,21 +266,29 @@ class LADRC(ArraySlave):
             if bad:
                 return (f"input {bad} = {float(self.values[self.pos(bad)])!r} is not finite in the step from "
                         f"t = {t:.6g} s; every input must be a finite number")
+        ctrl = self._ctrl
+        # a refused step changes nothing: the law's state and tuning as they were, to go back to
+        saved_state, saved_params = (ctrl.get_state(), ctrl.params) if self._active else (None, None)
+        retuned = False
         if self.tuned:
             try:
-                self._ctrl.set_params(self._params())
+                ctrl.set_params(self._params())
             except ParameterError as e:
                 return f"{e} (tuned at t = {t:.6g} s)"
-            self.tuned = False
+            self.tuned, retuned = False, True
         if not self._active:
             return None
-        ctrl = self._ctrl
-        u = ctrl.step(self._y_view, self._r_view)
-        # u is saturated: the observer state and the unsaturated command say whether the loop diverged
-        # (entry by entry, as the native twin checks them)
-        s = float(u @ u)
+        with np.errstate(over="ignore", invalid="ignore"):
+            u = ctrl.step(self._y_view, self._r_view)
+            # u is saturated: the observer state and the unsaturated command say whether the loop diverged
+            # (entry by entry, as the native twin checks them)
+            s = float(u @ u)
         if not (math.isfinite(s) and np.isfinite(ctrl.z).all() and np.isfinite(ctrl.u_cmd).all()):
-            # the inputs were finite: the observer state diverged
+            # the inputs were finite: the observer state diverged. Back to before the step (the retune pending)
+            if retuned:
+                ctrl.set_params(saved_params)
+                self.tuned = True
+            ctrl.set_state(saved_state)
             return (f"the controller state is not finite after the step from t = {t:.6g} s "
                     "(the loop is unstable: check omega_o, omega_c, the observer form and the model B)")
         out = self._out

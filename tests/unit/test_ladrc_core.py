@@ -668,8 +668,9 @@ DIVERGE_CASES = {
 @pytest.mark.parametrize("case", list(DIVERGE_CASES), ids=list(DIVERGE_CASES))
 def test_divergence_refused(lib, adapter, B_cal, rng, case):
     """The observer state no longer finite (with finite inputs): refused with the adapter's
-    message and nothing changes. Both check z, u and the unsaturated command entry by entry, so
-    they refuse at the same step."""
+    message and nothing changes, in C and in the numpy adapter (its law's state and outputs as
+    before the step, so the same step is refused again). Both check z, u and the unsaturated
+    command entry by entry, so they refuse at the same step."""
     observer, kw, big = DIVERGE_CASES[case]
     p = raw(observer=observer, **kw)
     py, c = PyAdapter(adapter, p, B_cal), CLaw(lib)
@@ -688,9 +689,14 @@ def test_divergence_refused(lib, adapter, B_cal, rng, case):
                     assert c.raw_bytes() == before
                     assert c.step(k * H, y, np.zeros(6)) == DISCARD_DIVERGED  # and again, the same
             if k_py is None:
+                state, out = py.s._ctrl.get_state(), py.out.copy()
                 m = py.step(k * H, y, np.zeros(6))
                 if m is not None:
                     k_py, m_py = k, m
+                    # nothing changed (the state is finite still), and the same step is refused again
+                    assert np.array_equal(py.s._ctrl.get_state(), state) and np.isfinite(state).all()
+                    assert np.array_equal(py.out, out)
+                    assert py.step(k * H, y, np.zeros(6)) == m
             if k_c is not None and k_py is not None:
                 break
     assert k_py is not None, "the Python adapter did not diverge"
@@ -702,14 +708,16 @@ def test_divergence_refused(lib, adapter, B_cal, rng, case):
 
 
 def test_nan_step_size_refused(lib, adapter, B_cal):
-    """A NaN communication step is refused (the adapter's test abs(h - h0) > 1e-9 h0 lets it through:
-    a deliberate difference)."""
+    """A NaN communication step is refused by both, with the same message, and changes nothing."""
     py, c = PyAdapter(adapter, raw(), B_cal), CLaw(lib)
     assert py.initialize(np.zeros(6), np.zeros(6)) is None
     assert c.configure(raw(), B_cal) == OK and c.initialize(np.zeros(6), np.zeros(6)) == OK
-    assert py.step(0.0, np.zeros(6), np.zeros(6), math.nan) is None
+    before = py.s._ctrl.get_state()
+    m_py = py.step(0.0, np.zeros(6), np.zeros(6), math.nan)
     assert c.step(0.0, np.zeros(6), np.zeros(6), math.nan) == DISCARD_STEP_SIZE
     assert c.msg.startswith("communication step nan s at t = 0 s differs from the controller's sample period")
+    assert m_py == c.msg
+    assert py.s._ctrl.get_state() == before
 
 
 def test_messages_independent_of_locale(lib, B_cal, decimal_comma_locale):
