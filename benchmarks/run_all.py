@@ -8,6 +8,7 @@
    binary and pythonfmu's, and how often a plain fmpy script crashes at exit with each.
 5. ``bench_native.py`` - the native (C) FMUs against the Python ones: one doStep, and the system (ours, ecos, libcosim).
 6. ``bench_kernel.py`` - the compiled stepping kernel against the Python loop and ecospy on one CPU, with the C floor.
+7. ``bench_nested.py`` - the default system nested two levels deep against it written flat.
 
 Each runs in its own process (with this interpreter). ``--quick`` uses fewer steps and
 repetitions (about 1.5 min in all instead of 8-12 min on 2 vCPUs). The optional
@@ -35,6 +36,7 @@ QUICK = {
     "bench_anyhost.py": ["--quick"],
     "bench_native.py": ["--quick"],
     "bench_kernel.py": ["--quick"],
+    "bench_nested.py": ["--steps", "4000", "--repeat", "2"],
 }
 
 
