@@ -116,6 +116,9 @@ class ArraySlave(Fmi2Slave):
 
     #: fixed communication step the FMU is made for; written to DefaultExperiment
     default_step_size: Optional[float] = None
+    #: the DefaultExperiment's start and stop time [s] (every FMU states them)
+    default_start_time: float = 0.0
+    default_stop_time: float = 1.0
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -473,12 +476,16 @@ class ArraySlave(Fmi2Slave):
             SubElement(ue, "BaseUnit", {k: str(v) for k, v in exps.items()})
         cs_index = next(i for i, c in enumerate(children) if c.tag == "CoSimulation")
         root.insert(cs_index + 1, units)
+        # a DefaultExperiment a default run works with (fmpy.simulate_fmu(fmu) with no arguments):
+        # start, stop and, where the slave has one, its step
+        de = root.find("DefaultExperiment")
+        if de is None:
+            de = Element("DefaultExperiment")
+            mv = list(root).index(root.find("ModelVariables"))
+            root.insert(mv, de)
+        de.set("startTime", repr(float(self.default_start_time)))
+        de.set("stopTime", repr(float(self.default_stop_time)))
         if self.default_step_size is not None:
-            de = root.find("DefaultExperiment")
-            if de is None:
-                de = Element("DefaultExperiment")
-                mv = list(root).index(root.find("ModelVariables"))
-                root.insert(mv, de)
             de.set("stepSize", repr(float(self.default_step_size)))
         # units, min, max on the Real elements; start values with round-trip precision
         # (pythonfmu writes 16 significant digits, one short of a double's 17)

@@ -25,11 +25,31 @@ from stewart_model import ParameterError
 from stewart_model.calibrated import load_calibrated
 from stewart_model.codegen import N_PARAMS, PlantCore, PlantCoreError, param_slices
 from stewart_model.parameter_table import B_PARAMETERS, INERTIA_PARAMETERS, platform_from_values, platform_values
-from stewart_ladrc.core import CompiledLADRC, find_library
+from stewart_ladrc.core import STEP_SIZE_ERROR, CompiledLADRC, find_library
 from stewart_ladrc.decoupling import decoupling_matrix
 from stewart_ladrc.law import LADRCParams, MimoLADRC, validate_B
 
 TUNABLE = ("omega_o", "omega_c", "xi", "b0", "u_max")
+
+
+class CommunicationStepError(ValueError):
+    """A communication step that is not a whole multiple of the sample period (fmi2Error)."""
+
+
+def samples_in(h: float, period: float):
+    """The number n >= 1 of sample periods in the communication step ``h`` (within 1e-9 of the
+    step, as ``ladrc_core.c`` decides it), or None (NaN, too small, or not a multiple)."""
+    ratio = h / period
+    if not (0.5 <= ratio < 1e9):
+        return None
+    n = int(round(ratio))
+    return n if n >= 1 and abs(h - n * period) <= 1e-9 * h else None
+
+
+def step_size_message(t: float, h: float, period: float) -> str:
+    return (f"communication step {h!r} s at t = {t:.6g} s is not a whole multiple of the controller's sample "
+            f"period sample_period = {period!r} s; run the master at a multiple of {period!r} s or set "
+            "sample_period (the controller is a sampled-data law designed for one period)")
 
 #: The compiled law (module-level hook): ``None`` (default) looks for ``stewart_ladrc_core.so``
 #: (``.dylib``, ``.dll``) in the FMU's resources folder; a path uses that library; ``False``
@@ -253,11 +273,36 @@ class LADRC(ArraySlave):
                 v = self.values
                 self._ctrl.set_tuning(*(v[self.v[k]] for k in TUNABLE))
                 self.tuned = False
-            return self._ctrl.fmu_step(t, h, *self._step_addresses)
-        if not abs(h - self._h) <= 1e-9 * self._h:  # also refuses a NaN step
-            return (f"communication step {h!r} s at t = {t:.6g} s differs from the controller's sample period "
-                    f"sample_period = {self._h!r} s; run the master at {self._h!r} s or set sample_period "
-                    "(the controller is a sampled-data law designed for one period)")
+            msg = self._ctrl.fmu_step(t, h, *self._step_addresses)
+            if msg is not None and self._ctrl.last_status == STEP_SIZE_ERROR:
+                self.refuse(CommunicationStepError(msg))  # fmi2Error: a retry with the same step cannot work
+            return msg
+        n = samples_in(h, self._h)
+        if n is None:
+            self.refuse(CommunicationStepError(step_size_message(t, h, self._h)))
+        if n > 1:  # n samples, the inputs held; all or none
+            return self._samples(t, n)
+        return self._sample(t)
+
+    def _samples(self, t, n):
+        """``n`` samples from ``t`` (the numpy law), the inputs held; a refusal in any leaves the
+        law, its tuning and the outputs as before the step."""
+        ctrl = self._ctrl
+        saved_state, saved_params, saved_tuned = ctrl.get_state(), ctrl.params, self.tuned
+        saved_out = self._out.copy()
+        for k in range(n):
+            err = self._sample(t + k * self._h)
+            if err is not None:
+                if ctrl.params is not saved_params:
+                    ctrl.set_params(saved_params)
+                ctrl.set_state(saved_state)
+                self.tuned = saved_tuned
+                self._out[:] = saved_out
+                return err
+        return None
+
+    def _sample(self, t):
+        """One sample of the numpy law from ``t`` (the step size checked)."""
         # Inputs first, before anything changes: a refused step leaves state and outputs as they
         # were (the predictive forms would otherwise only see y(k) in the next step).
         s = float(self._yr_view @ self._yr_view)

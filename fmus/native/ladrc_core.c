@@ -786,35 +786,16 @@ int ladrc_retune(ladrc_core *c, double omega_o, double omega_c, double xi, doubl
     return LADRC_OK;
 }
 
-int ladrc_step(ladrc_core *c, double t, double step_size, const double y[6], const double r[6], double u[6],
-               double u_cmd[6], double z1[6], double z2[6], double z3[6], char *msg, size_t msg_size)
+/* One sample of the law at t (the step-size check done): inputs, pending retune, the law,
+ * divergence, commit. Nothing changes on a refusal. */
+static int step_once(ladrc_core *c, double t, const double y[6], const double r[6], msgbuf *mp)
 {
-    msgbuf m;
+    msgbuf m = *mp;
     ladrc_design nd;
     const ladrc_design *d;
     const double *yy;
     double top[4][N], Ucmd[N], u_new[N], ucmd_new[N], U_new[N];
     int i, j, bad;
-    mb_init(&m, msg, msg_size);
-    if (not_ready(c, &m, "ladrc_step"))
-        return LADRC_NOT_READY;
-    if (!c->initialized) {
-        mb_put(&m, "ladrc_step called before ladrc_initialize (or ladrc_set_state)");
-        return LADRC_NOT_READY;
-    }
-    /* 1. the step size (a NaN step is refused too) */
-    if (!(fabs(step_size - c->h) <= 1e-9 * c->h)) {
-        mb_put(&m, "communication step ");
-        put_repr(&m, step_size);
-        mb_put(&m, " s at t = ");
-        put_g(&m, t, 6);
-        mb_put(&m, " s differs from the controller's sample period sample_period = ");
-        put_repr(&m, c->h);
-        mb_put(&m, " s; run the master at ");
-        put_repr(&m, c->h);
-        mb_put(&m, " s or set sample_period (the controller is a sampled-data law designed for one period)");
-        return LADRC_DISCARD_STEP_SIZE;
-    }
     /* 2. the inputs, before anything changes */
     for (i = 0; i < 2; ++i) {
         const double *v = i ? r : y;
@@ -848,7 +829,7 @@ int ladrc_step(ladrc_core *c, double t, double step_size, const double y[6], con
             c->d = nd;
             c->has_pending = 0;
         }
-        ladrc_outputs(c, u, u_cmd, z1, z2, z3);
+        *mp = m;
         return LADRC_OK;
     }
     /* 4. the law (MimoLADRC.step): [z_new; U_cmd] = M [z; U; y; r] per channel; current
@@ -889,8 +870,54 @@ int ladrc_step(ladrc_core *c, double t, double step_size, const double y[6], con
     memcpy(c->y, y, sizeof c->y);
     memcpy(c->u_cmd, ucmd_new, sizeof ucmd_new);
     memcpy(c->u, u_new, sizeof u_new);
-    ladrc_outputs(c, u, u_cmd, z1, z2, z3);
+    *mp = m;
     return LADRC_OK;
+}
+
+int ladrc_step(ladrc_core *c, double t, double step_size, const double y[6], const double r[6], double u[6],
+               double u_cmd[6], double z1[6], double z2[6], double z3[6], char *msg, size_t msg_size)
+{
+    msgbuf m;
+    double samples;
+    long n, k;
+    int status;
+    mb_init(&m, msg, msg_size);
+    if (not_ready(c, &m, "ladrc_step"))
+        return LADRC_NOT_READY;
+    if (!c->initialized) {
+        mb_put(&m, "ladrc_step called before ladrc_initialize (or ladrc_set_state)");
+        return LADRC_NOT_READY;
+    }
+    /* 1. the step size: a whole number n >= 1 of sample periods, within 1e-9 of the step
+     * (a NaN step is refused too); n samples with the inputs held (as fixed-step exports do) */
+    samples = step_size / c->h;
+    n = (samples >= 0.5 && samples < 1e9) ? lround(samples) : 0;
+    if (!(n >= 1 && fabs(step_size - (double)n * c->h) <= 1e-9 * step_size)) {
+        mb_put(&m, "communication step ");
+        put_repr(&m, step_size);
+        mb_put(&m, " s at t = ");
+        put_g(&m, t, 6);
+        mb_put(&m, " s is not a whole multiple of the controller's sample period sample_period = ");
+        put_repr(&m, c->h);
+        mb_put(&m, " s; run the master at a multiple of ");
+        put_repr(&m, c->h);
+        mb_put(&m, " s or set sample_period (the controller is a sampled-data law designed for one period)");
+        return LADRC_ERROR_STEP_SIZE;
+    }
+    if (n == 1) {
+        status = step_once(c, t, y, r, &m);
+    } else { /* all samples or none: a refusal in sample k leaves the controller as before the step */
+        ladrc_core saved;
+        memcpy(&saved, c, sizeof saved);
+        status = LADRC_OK;
+        for (k = 0; k < n && status == LADRC_OK; ++k)
+            status = step_once(c, t + (double)k * c->h, y, r, &m);
+        if (status != LADRC_OK)
+            memcpy(c, &saved, sizeof saved);
+    }
+    if (status == LADRC_OK)
+        ladrc_outputs(c, u, u_cmd, z1, z2, z3);
+    return status;
 }
 
 void ladrc_get_state(const ladrc_core *c, double state[LADRC_STATE_SIZE])

@@ -80,15 +80,17 @@ enum ladrc_gains {
     LADRC_GAINS_CONTINUOUS = 1   /* "continuous": kp = w_c^2, kd = 2 xi w_c */
 };
 
-/** Return codes. 1-9: refusals of a configuration (the FMU: fmi2Error); 10-19: refused
- * steps (fmi2Discard), after which nothing has changed. */
+/** Return codes. 1-9: refusals of a configuration (the FMU: fmi2Error); 10: a
+ * communication step that is not a whole multiple of h (the FMU: fmi2Error, it would not
+ * work on a retry); 11-19: refused steps (fmi2Discard). After any refused step nothing has
+ * changed. */
 enum ladrc_status {
     LADRC_OK = 0,
     LADRC_BAD_PARAMETER = 1,     /* a tuning value, h, observer or gains out of range */
     LADRC_BAD_B = 2,             /* B not finite or not invertible (condition number >= 1e12) */
     LADRC_BAD_INITIAL_INPUT = 3, /* a non-finite y0 or r in ladrc_initialize */
     LADRC_NOT_READY = 4,         /* not configured, or stepped before ladrc_initialize/ladrc_set_state */
-    LADRC_DISCARD_STEP_SIZE = 10, /* communication step != h (relative 1e-9) */
+    LADRC_ERROR_STEP_SIZE = 10,   /* communication step not n h, n >= 1 (relative 1e-9) */
     LADRC_DISCARD_INPUT = 11,     /* a non-finite y or r */
     LADRC_DISCARD_RETUNE = 12,    /* the pending tuning is out of range (it stays pending) */
     LADRC_DISCARD_DIVERGED = 13   /* the observer state or the force would no longer be finite */

@@ -174,5 +174,5 @@ ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, si
         publish_scale(v);
         return MODEL_OK;
     }
-    return s >= LADRC_DISCARD_STEP_SIZE ? MODEL_DISCARD : MODEL_ERROR;
+    return s > LADRC_ERROR_STEP_SIZE ? MODEL_DISCARD : MODEL_ERROR;  /* a wrong step size: fmi2Error */
 }

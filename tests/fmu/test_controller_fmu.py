@@ -481,33 +481,42 @@ def test_closed_loop_matches_the_analytic_discrete_loop(plant_md, plant_dir, ctr
 
 
 # ---------------------------------------------------------------------------- 3. communication step
-def test_a_step_other_than_sample_period_is_discarded(ctrl_md, ctrl_dir, B_model):
+def test_a_step_that_is_not_a_multiple_of_the_sample_period_is_an_error(ctrl_md, ctrl_dir):
+    """fmi2Error, not fmi2Discard (a master that retries a discarded step would retry for ever),
+    and the message names the step and the period."""
     s = Slave(ctrl_md, ctrl_dir, "ctrl").exit()
     try:
         s.set(POSE_IN, measurement(1))
-        before = s.get(OUTPUTS)
         with pytest.raises(FMICallException) as e:
-            s.step(0.0, 1e-3)
-        assert e.value.status == DISCARD
-        assert "sample_period" in s.text and "0.001" in s.text and "0.0005" in s.text, s.text
-        assert np.array_equal(s.get(OUTPUTS), before)  # nothing happened
-        # the instance is still usable with the right step: it gives a fresh instance's first step
-        s.step(0.0, H)
-        fresh = Slave(ctrl_md, ctrl_dir, "fresh").exit()
-        try:
-            fresh.set(POSE_IN, measurement(1))
-            fresh.step(0.0, H)
-            np.testing.assert_array_equal(s.get(OUTPUTS), fresh.get(OUTPUTS))
-        finally:
-            fresh.close()
-        # ... which is the law's (the FMU's compiled law against the numpy reference)
-        ref = MimoLADRC(LADRCParams.from_paper(), B_model)
-        ref.initialize(np.zeros(6), np.zeros(6))
-        ref.step(measurement(1), np.zeros(6))
-        expected = law_outputs(ref)
-        assert np.abs(s.get(OUTPUTS) - expected).max() <= 1e-13 * np.abs(expected).max()
+            s.step(0.0, 7.5e-4)
+        assert e.value.status == ERROR
+        assert ("communication step 0.00075 s at t = 0 s is not a whole multiple of the controller's sample "
+                "period sample_period = 0.0005 s") in s.text, s.text
     finally:
-        s.close()
+        s.f.freeInstance()  # after fmi2Error only fmi2FreeInstance (or fmi2Reset) is allowed
+
+
+def test_a_step_of_several_periods_is_that_many_samples_with_the_inputs_held(ctrl_md, ctrl_dir, B_model):
+    """Steps of 2 periods (as fmpy.simulate_fmu takes them by default): bit for bit the same as two
+    steps of one period with the same measurement, and the law's to rounding."""
+    two, one = Slave(ctrl_md, ctrl_dir, "two").exit(), Slave(ctrl_md, ctrl_dir, "one").exit()
+    ref = MimoLADRC(LADRCParams.from_paper(), B_model)
+    ref.initialize(np.zeros(6), np.zeros(6))
+    try:
+        for k in range(50):
+            y = measurement(2 * k + 1)
+            two.set(POSE_IN, y)
+            two.step(2 * k * H, 2 * H)
+            for j in range(2):
+                one.set(POSE_IN, y)
+                one.step((2 * k + j) * H, H)
+                ref.step(y, np.zeros(6))
+            np.testing.assert_array_equal(two.get(OUTPUTS), one.get(OUTPUTS))
+        expected = law_outputs(ref)
+        assert np.abs(two.get(OUTPUTS) - expected).max() <= 1e-12 * np.abs(expected).max()
+    finally:
+        two.close()
+        one.close()
 
 
 def test_the_fmus_law_is_the_numpy_law_to_rounding(ctrl_md, ctrl_dir, B_model):
@@ -533,11 +542,11 @@ def test_sample_period_sets_the_step(ctrl_md, ctrl_dir, B_model, fmu_law):
     s = Slave(ctrl_md, ctrl_dir, "ctrl", {"sample_period": h}).exit()
     try:
         got = run_alone(s, 50, h=h)
-        with pytest.raises(FMICallException) as e:  # and now 5e-4 is the wrong step
+        with pytest.raises(FMICallException) as e:  # and now 5e-4 is the wrong step: half a period
             s.step(50 * h, H)
-        assert e.value.status == DISCARD
+        assert e.value.status == ERROR
     finally:
-        s.close()
+        s.f.freeInstance()
     ref = fmu_law(LADRCParams.from_paper(h=h))
     ref.initialize(np.zeros(6), np.zeros(6))
     np.testing.assert_array_equal(got, run_law(ref, 50))

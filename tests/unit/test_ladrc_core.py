@@ -27,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -52,7 +53,7 @@ TUNABLE = ("omega_o", "omega_c", "xi", "b0", "u_max")
 MSG_SIZE = 2048  # LADRC_MSG_SIZE
 
 OK, BAD_PARAMETER, BAD_B, BAD_INITIAL_INPUT, NOT_READY = 0, 1, 2, 3, 4
-DISCARD_STEP_SIZE, DISCARD_INPUT, DISCARD_RETUNE, DISCARD_DIVERGED = 10, 11, 12, 13
+ERROR_STEP_SIZE, DISCARD_INPUT, DISCARD_RETUNE, DISCARD_DIVERGED = 10, 11, 12, 13
 
 c_double, c_int32 = ctypes.c_double, ctypes.c_int32
 
@@ -238,9 +239,16 @@ class PyAdapter:
         return None
 
     def step(self, t, y, r, step_size=H):
+        """None, or the refusal's text: a refused step's message, or the text of the
+        CommunicationStepError a step size that is no multiple of the period raises (fmi2Error)."""
         s = self.s
         s.values[s.s_y], s.values[s.s_r] = y, r
-        return s.step(t, step_size)
+        try:
+            return s.step(t, step_size)
+        except ValueError as e:
+            if type(e).__name__ != "CommunicationStepError":
+                raise
+            return str(e)
 
     def set_tuning(self, **kw):
         for k, v in kw.items():
@@ -436,8 +444,8 @@ def test_step_sequence_equals_adapter(lib, adapter, B_cal, rng, observer, gains,
             refused += 1
         if k == 150:  # bad step size
             before = c.raw_bytes()
-            m_py = py.step(t, y, r, 2 * H)
-            assert c.step(t, y, r, 2 * H) == DISCARD_STEP_SIZE and c.msg == m_py and c.raw_bytes() == before
+            m_py = py.step(t, y, r, 1.5 * H)
+            assert c.step(t, y, r, 1.5 * H) == ERROR_STEP_SIZE and c.msg == m_py and c.raw_bytes() == before
             refused += 1
         if k == 200:  # a bad retune: refused at the step, pending until fixed
             tuning.update(omega_c=-3.0, xi=0.5)
@@ -611,16 +619,16 @@ def test_initial_input_refusal_message(lib, adapter, B_cal, case):
 
 
 STEP_CASES = {
-    "step-size-double": dict(t=0.0015, step_size=1e-3),
+    "step-size-one-and-a-half": dict(t=0.0015, step_size=7.5e-4),
     "step-size-tiny-off": dict(t=0.0, step_size=5e-4 * (1 + 2e-9)),
     "step-size-t-large": dict(t=12345.678912, step_size=2.5e-4),
-    "step-size-t-small": dict(t=1e-5, step_size=1.0),
+    "step-size-t-small": dict(t=1e-5, step_size=1.00025),
     "step-size-t-1e6": dict(t=1234567.0, step_size=1e-4),
     "input-pose-nan": dict(t=0.0015, y={2: math.nan}),
     "input-pose-inf": dict(t=0.25, y={6: math.inf}),
     "input-reference-minus-inf": dict(t=1.0, r={1: -math.inf}),
     "input-pose-before-reference": dict(t=0.1, y={5: math.nan}, r={1: math.nan}),
-    "input-before-step-size": dict(t=0.1, y={5: math.nan}, step_size=1e-3),
+    "step-size-before-input": dict(t=0.1, y={5: math.nan}, step_size=7.5e-4),
     "input-before-retune": dict(t=0.1, y={1: math.nan}, tune=dict(omega_o=0.0)),
     **{f"retune-{k}": dict(t=0.0025, tune={k: v}) for k, v in
        (("omega_o", 0.0), ("omega_c", -3.0), ("xi", math.nan), ("b0", 0.0), ("u_max", -math.inf))},
@@ -649,7 +657,7 @@ def test_step_refusal_message(lib, adapter, B_cal, case):
     m_py = py.step(kw["t"], y, r, kw.get("step_size", H))
     assert m_py is not None
     rc = c.step(kw["t"], y, r, kw.get("step_size", H))
-    assert rc in (DISCARD_STEP_SIZE, DISCARD_INPUT, DISCARD_RETUNE)
+    assert rc in (ERROR_STEP_SIZE, DISCARD_INPUT, DISCARD_RETUNE)
     assert c.msg == m_py
     assert c.raw_bytes() == before
     assert not c.out.any()  # nothing written
@@ -714,8 +722,9 @@ def test_nan_step_size_refused(lib, adapter, B_cal):
     assert c.configure(raw(), B_cal) == OK and c.initialize(np.zeros(6), np.zeros(6)) == OK
     before = py.s._ctrl.get_state()
     m_py = py.step(0.0, np.zeros(6), np.zeros(6), math.nan)
-    assert c.step(0.0, np.zeros(6), np.zeros(6), math.nan) == DISCARD_STEP_SIZE
-    assert c.msg.startswith("communication step nan s at t = 0 s differs from the controller's sample period")
+    assert c.step(0.0, np.zeros(6), np.zeros(6), math.nan) == ERROR_STEP_SIZE
+    assert c.msg.startswith("communication step nan s at t = 0 s is not a whole multiple of the controller's sample "
+                            "period")
     assert m_py == c.msg
     assert py.s._ctrl.get_state() == before
 
@@ -732,8 +741,8 @@ def test_messages_independent_of_locale(lib, B_cal, decimal_comma_locale):
             [repr(x) for x in (0.5, 1e-5, 123.456, 2.0 ** -1022)]
         c = CLaw(lib)
         assert c.configure(raw(), B_cal) == OK and c.initialize(np.zeros(6), np.zeros(6)) == OK
-        assert c.step(0.0015, np.zeros(6), np.zeros(6), 1e-3) == DISCARD_STEP_SIZE
-        assert c.msg.startswith("communication step 0.001 s at t = 0.0015 s differs")
+        assert c.step(0.0015, np.zeros(6), np.zeros(6), 7.5e-4) == ERROR_STEP_SIZE
+        assert c.msg.startswith("communication step 0.00075 s at t = 0.0015 s is not a whole multiple")
     finally:
         locale.setlocale(locale.LC_NUMERIC, old)
 
@@ -845,8 +854,8 @@ def test_time_format_equals_python(lib, adapter, B_cal, t):
     py, c = PyAdapter(adapter, raw(), B_cal), CLaw(lib)
     assert py.initialize(np.zeros(6), np.zeros(6)) is None
     assert c.configure(raw(), B_cal) == OK and c.initialize(np.zeros(6), np.zeros(6)) == OK
-    m_py = py.step(t, np.zeros(6), np.zeros(6), 1e-3)
-    assert c.step(t, np.zeros(6), np.zeros(6), 1e-3) == DISCARD_STEP_SIZE
+    m_py = py.step(t, np.zeros(6), np.zeros(6), 7.5e-4)
+    assert c.step(t, np.zeros(6), np.zeros(6), 7.5e-4) == ERROR_STEP_SIZE
     assert c.msg == m_py
 
 
@@ -894,9 +903,9 @@ def test_the_adapter_on_the_compiled_law_is_the_c_core(lib, compiled_adapter, ad
             m = comp.step(t, bad, r)
             assert c.step(t, bad, r) == DISCARD_INPUT and m == c.msg and np.array_equal(comp.out, before)
         if k == 150:
-            for h in (2 * H, math.nan):
+            for h in (1.5 * H, math.nan):
                 m = comp.step(t, y, r, h)
-                assert c.step(t, y, r, h) == DISCARD_STEP_SIZE and m == c.msg
+                assert c.step(t, y, r, h) == ERROR_STEP_SIZE and m == c.msg
         if k == 200:
             tuning.update(omega_o=-1.0)
             for s in (comp, ref):
@@ -929,3 +938,49 @@ def test_the_adapter_takes_B_from_the_plant_core(compiled_adapter, adapter):
     assert np.array_equal(compiled, again)
     assert np.abs(compiled - reference).max() <= 1e-13 * np.abs(reference).max()
     assert not np.array_equal(compiled, np.zeros((6, 6)))
+
+
+# ----------------------------------------------------------------------------- steps of several samples
+@pytest.mark.parametrize("observer", OBSERVERS)
+def test_a_step_of_n_periods_is_n_samples_with_the_inputs_held(lib, adapter, B_cal, rng, observer):
+    """A communication step of 3 periods: in C, bit for bit three steps of one period with the same
+    inputs; in the numpy adapter, bit for bit its own three steps, and the C law's to 1e-12."""
+    p = raw(observer=observer, omega_o=600.0, omega_c=200.0)
+    B = random_B(B_cal, rng)
+    c3, c1 = CLaw(lib), CLaw(lib)
+    py3, py1 = PyAdapter(adapter, p, B), PyAdapter(adapter, p, B)
+    for x in (c3, c1):
+        assert x.configure(p, B) == OK and x.initialize(np.zeros(6), np.zeros(6)) == OK
+    assert py3.initialize(np.zeros(6), np.zeros(6)) is None and py1.initialize(np.zeros(6), np.zeros(6)) is None
+    C3, P3 = [], []
+    for k in range(100):
+        y, r = measurement(k, 2e-4, 0.3, rng, 1e-6), 1e-5 * np.ones(6)
+        t = 3 * k * H
+        assert c3.step(t, y, r, 3 * H) == OK, c3.msg
+        assert py3.step(t, y, r, 3 * H) is None
+        for j in range(3):
+            assert c1.step(t + j * H, y, r) == OK and py1.step(t + j * H, y, r) is None
+        assert np.array_equal(c3.out, c1.out) and np.array_equal(py3.out, py1.out)
+        C3.append(c3.out.copy())
+        P3.append(py3.out.copy())
+    err = rel_errors(np.array(C3), np.array(P3))
+    assert max(err.values()) <= RTOL, err
+
+
+def test_a_refusal_in_a_later_sample_changes_nothing(lib, adapter, B_cal):
+    """A loop that diverges within a step of many periods: the step is refused (with the time of the
+    sample that diverged) and the controller, C and numpy, is as before it."""
+    p = raw(observer="euler", omega_o=5000.0)  # w_o h = 2.5: an unstable observer pole at -1.5
+    B = B_cal
+    c, py = CLaw(lib), PyAdapter(adapter, p, B)
+    assert c.configure(p, B) == OK and c.initialize(np.zeros(6), np.zeros(6)) == OK
+    assert py.initialize(np.zeros(6), np.zeros(6)) is None
+    y = np.full(6, 1e-3)
+    before_c, before_py = c.raw_bytes(), py.s._ctrl.get_state()
+    with np.errstate(over="ignore", invalid="ignore"):
+        rc = c.step(0.0, y, np.zeros(6), 5000 * H)
+        m_py = py.step(0.0, y, np.zeros(6), 5000 * H)
+    assert rc == DISCARD_DIVERGED and c.raw_bytes() == before_c
+    assert m_py == c.msg and py.s._ctrl.get_state() == before_py
+    t_bad = float(re.search(r"after the step from t = (\S+) s", c.msg).group(1))
+    assert t_bad > 0  # a later sample than the first

@@ -26,7 +26,8 @@ from stewart_model.params import ParameterError
 
 from .law import LADRCParams, N_CHANNELS
 
-__all__ = ["LIBRARY_STEM", "LADRCCoreError", "LADRCLibrary", "CompiledLADRC", "find_library", "STATUS"]
+__all__ = ["LIBRARY_STEM", "LADRCCoreError", "LADRCLibrary", "CompiledLADRC", "find_library", "STATUS",
+           "STEP_SIZE_ERROR"]
 
 #: stem of the compiled library in an FMU's resources (ladrc_core.c + plant_core.c + the generated plant C)
 LIBRARY_STEM = "stewart_ladrc_core"
@@ -36,8 +37,10 @@ MSG_SIZE = 2048
 #: ladrc_core.h's return codes
 STATUS = {0: "ok", 1: "bad parameter", 2: "bad B", 3: "bad initial input", 4: "not ready",
           10: "step size", 11: "input not finite", 12: "retune out of range", 13: "diverged"}
+#: a communication step that is not a whole multiple of the sample period (fmi2Error)
+STEP_SIZE_ERROR = 10
 #: first code of a refused step (fmi2Discard): the law is unchanged
-DISCARD = 10
+DISCARD = 11
 
 _LIBRARIES = {}  # path -> LADRCLibrary or LADRCCoreError: each library is loaded and checked once per process
 
@@ -187,6 +190,7 @@ class CompiledLADRC:
         self._refused(status, "ladrc_configure")
         self.params = p
         self._initialized = False
+        self.last_status = 0
 
     def set_params(self, params: LADRCParams) -> None:
         """Change the tuning now (``ladrc_retune``); the state is kept. A change of ``h``,
@@ -233,11 +237,14 @@ class CompiledLADRC:
     def fmu_step(self, t: float, h: float, y_address: int, r_address: int, out_address: int) -> Optional[str]:
         """One doStep of the FMU adapter in C (``ladrc_step``): the step-size, input,
         retune and divergence checks, then the law; the outputs u, u_cmd, z1, z2, z3 (30
-        consecutive doubles) at ``out_address``. Returns None, or the refusal's message
-        (then nothing has changed)."""
+        consecutive doubles) at ``out_address``. ``h`` may be any whole multiple of the
+        sample period (that many samples, the inputs held). Returns None, or the refusal's
+        message (then nothing has changed); :attr:`last_status` is its code
+        (:data:`STEP_SIZE_ERROR` for a step that is no multiple of the period)."""
         o = out_address
         status = self._library.step_raw(self._c, t, h, y_address, r_address, o, o + 48, o + 96, o + 144, o + 192,
                                         self._msg, MSG_SIZE)
+        self.last_status = status
         if status:
             return self._text()
         return None
