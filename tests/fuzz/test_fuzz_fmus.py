@@ -112,7 +112,11 @@ def check_slave(factory, values, inputs=(), steps=3):
     for name, value in inputs:
         set_on_slave(slave, variables, name, value)
     for k in range(steps):
-        ok = slave.do_step(k * H, H)  # must not raise
+        try:
+            ok = slave.do_step(k * H, H)  # must not raise, but for a step the sample period does not divide
+        except ValueError as e:
+            assert type(e).__name__ == "CommunicationStepError" and "is not a whole multiple" in str(e), e
+            return "refused"  # the FMI layer's fmi2Error
         assert ok in (True, False), ok
         if not ok:
             return "discarded"
@@ -297,6 +301,8 @@ def check_native(md, folder, values, inputs=(), steps=3):
             try:
                 fmu.f.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
             except FMICallException as e:
+                if e.status == 3 and "is not a whole multiple of the controller's sample period" in " ".join(fmu.log):
+                    return "refused"  # a step the sample period does not divide: fmi2Error, never a retry
                 assert e.status == 2, (e, fmu.log)  # fmi2Discard, with the reason logged
                 assert fmu.log, "a discarded step says why"
                 return "discarded"
