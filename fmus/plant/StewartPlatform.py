@@ -26,7 +26,6 @@ derivatives at the step's start (INTERFACE.md, "Time and holds"). See
 """
 from __future__ import annotations
 
-import os
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from stewart_slavekit import (ArraySlave, one_blas_thread, POSE_UNITS, VEL_UNITS
 from stewart_model import Platform, ParameterError, Dynamics, BaseMotion
 from stewart_model.calibrated import load_calibrated
 from stewart_model.codegen import LIBRARY_STEM, N_PARAMS, STATUS as CORE_STATUS, PlantCore, PlantCoreError
+from stewart_model.compiled import find_compiled, library_files
 from stewart_model.parameter_table import PLATFORM_PARAMETERS, platform_from_values, platform_values
 from stewart_model.integrate import rk4_step
 from stewart_model.linearize import DiscreteLinearPlant, equilibrium, linearize
@@ -47,7 +47,7 @@ MODES = ("linear", "nonlinear")
 #: a path uses that library; ``False`` never uses one (numpy). Without a usable library
 #: the nonlinear mode runs in numpy.
 PLANT_CORE_LIBRARY = None
-_PLANT_CORE_FILES = tuple(LIBRARY_STEM + ext for ext in (".so", ".dylib", ".dll"))
+_PLANT_CORE_FILES = library_files(LIBRARY_STEM)
 _LOADED_CORES = {}  # path -> PlantCore or PlantCoreError: each library is loaded and checked once per process
 
 
@@ -70,28 +70,8 @@ def find_plant_core(resources):
     why : str
         For the log.
     """
-    hook = PLANT_CORE_LIBRARY
-    if hook is False:
-        return None, "numpy (StewartPlatform.PLANT_CORE_LIBRARY is False)"
-    if hook is not None:
-        path = os.fspath(hook)
-    else:
-        found = [os.path.join(resources, f) for f in _PLANT_CORE_FILES if resources]
-        found = [f for f in found if os.path.isfile(f)]
-        if not found:
-            return None, (f"numpy: no compiled plant core ({_PLANT_CORE_FILES[0]}) in the FMU's "
-                          f"resources {resources!r}")
-        path = found[0]
-    core = _LOADED_CORES.get(path)
-    if core is None:
-        try:
-            core = PlantCore(path)
-        except PlantCoreError as e:
-            core = e
-        _LOADED_CORES[path] = core
-    if isinstance(core, PlantCoreError):
-        return None, f"numpy: the compiled plant core is unusable ({core})"
-    return core, f"compiled C: plant core {path}"
+    return find_compiled(resources, PLANT_CORE_LIBRARY, _PLANT_CORE_FILES, PlantCore, PlantCoreError, _LOADED_CORES,
+                         "compiled plant core", "StewartPlatform.PLANT_CORE_LIBRARY", label="plant core ")
 
 
 class StewartPlatform(ArraySlave):

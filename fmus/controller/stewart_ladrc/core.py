@@ -16,12 +16,12 @@ This module imports nothing of FMI and needs only numpy and ctypes.
 from __future__ import annotations
 
 import ctypes
-import os
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 
+from stewart_model.compiled import find_compiled, library_files
 from stewart_model.params import ParameterError
 
 from .law import LADRCParams, N_CHANNELS
@@ -112,26 +112,8 @@ def find_library(resources: Optional[str], hook=None):
     why : str
         For the FMU's log.
     """
-    if hook is False:
-        return None, "numpy (LADRC.LADRC_CORE_LIBRARY is False)"
-    if hook is not None:
-        path = os.fspath(hook)
-    else:
-        found = [os.path.join(resources, LIBRARY_STEM + ext) for ext in (".so", ".dylib", ".dll") if resources]
-        found = [f for f in found if os.path.isfile(f)]
-        if not found:
-            return None, f"numpy: no compiled law ({LIBRARY_STEM}.so) in the FMU's resources {resources!r}"
-        path = found[0]
-    lib = _LIBRARIES.get(path)
-    if lib is None:
-        try:
-            lib = LADRCLibrary(path)
-        except LADRCCoreError as e:
-            lib = e
-        _LIBRARIES[path] = lib
-    if isinstance(lib, LADRCCoreError):
-        return None, f"numpy: the compiled law is unusable ({lib})"
-    return lib, f"compiled C: {path}"
+    return find_compiled(resources, hook, library_files(LIBRARY_STEM), LADRCLibrary, LADRCCoreError, _LIBRARIES,
+                         "compiled law", "LADRC.LADRC_CORE_LIBRARY")
 
 
 class CompiledLADRC:
