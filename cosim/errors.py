@@ -102,8 +102,11 @@ class FMICallError(CosimError):
 
     @property
     def status_name(self) -> str:
-        """Name of the returned status, e.g. ``"fmi2Fatal"``."""
-        return STATUS_NAMES.get(self.status, f"illegal status {self.status}")
+        """Name of the returned status, e.g. ``"fmi2Fatal"`` (``"fmi3Fatal"`` for an FMI 3.0 function)."""
+        name = STATUS_NAMES.get(self.status, f"illegal status {self.status}")
+        if self.function.startswith("fmi3") and name.startswith("fmi2"):
+            name = "fmi3" + name[4:]
+        return name
 
     def _compose(self) -> str:
         when = "before the first step" if self.time is None else f"at t = {self.time!r} s"
@@ -119,10 +122,11 @@ class FMICallError(CosimError):
         return "\n".join(lines)
 
     def _advice(self) -> str:
-        if self.function in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2SetupExperiment"):
+        function = "fmi2" + self.function[4:] if self.function.startswith("fmi3") else self.function
+        if function in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2SetupExperiment"):
             what = ("The FMU refused its start values or parameters in initialization: check the values "
                     "named in the log against their valid ranges (parameter sets, start_values, --set).")
-        elif self.function.startswith("fmi2Set"):
+        elif function.startswith("fmi2Set"):
             what = "The FMU refused a value it was given: check the variable's type and range."
         elif self.status == 2:
             what = ("The FMU discarded the step (e.g. a non-finite input or a diverging state): check the "

@@ -344,6 +344,18 @@ class FMI3Instance(FMUInstance):
         self.lifecycle.append("fmi3InstantiateCoSimulation")
         self.state = INSTANTIATED
 
+    #: the FMI 3.0 function behind each FMI 2.0-shaped entry of ``functions`` (for messages)
+    FMI3_NAMES = {"fmi2SetupExperiment": "fmi3EnterInitializationMode",
+                  "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+                  "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2Terminate": "fmi3Terminate",
+                  "fmi2Reset": "fmi3Reset", "fmi2FreeInstance": "fmi3FreeInstance", "fmi2DoStep": "fmi3DoStep",
+                  "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
+                  "fmi2SetInteger": "fmi3SetInt32", "fmi2GetBoolean": "fmi3GetBoolean",
+                  "fmi2SetBoolean": "fmi3SetBoolean", "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString"}
+
+    def fmi_name(self, function: str) -> str:
+        return self.FMI3_NAMES.get(function, function)
+
     def asks_to_terminate(self) -> bool:
         """``terminateSimulation`` of the last ``fmi3DoStep`` (which the adapter reported as a discard)."""
         return bool(self._step_flags[1].value)

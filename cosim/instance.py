@@ -223,7 +223,12 @@ class FMUInstance:
     def fail(self, function: str, status: int, time: Optional[float], step_index: Optional[int] = None):
         """Record a failed call's state and raise the :class:`FMICallError` for it."""
         self.mark_failed(status)
-        raise FMICallError(self.name, function, status, time, self.log_lines(), step_index=step_index)
+        raise FMICallError(self.name, self.fmi_name(function), status, time, self.log_lines(), step_index=step_index)
+
+    def fmi_name(self, function: str) -> str:
+        """The name of the FMU function behind an entry of :attr:`functions` (here the same);
+        adapters over other FMI versions name the function they actually called."""
+        return function
 
     def asks_to_terminate(self) -> bool:
         """After a discarded ``fmi2DoStep``: does the FMU ask to end the simulation?

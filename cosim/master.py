@@ -802,7 +802,8 @@ class Simulation:
         except _Failed as f:
             inst = self._instances[f.index]
             inst.mark_failed(f.status)
-            self._raise_failure(FMICallError(inst.name, f.function, f.status, t0, inst.log_lines(), step_index=0))
+            self._raise_failure(FMICallError(inst.name, inst.fmi_name(f.function), f.status, t0, inst.log_lines(),
+                                             step_index=0))
         except FMICallError as e:
             self._raise_failure(e)
         except BaseException:
@@ -1120,7 +1121,8 @@ class Simulation:
                 for o in self._observers:
                     o.flush()
                 return self.time
-            self._raise_failure(FMICallError(inst.name, f.function, f.status, self.time_of(f.k), inst.log_lines(),
+            self._raise_failure(FMICallError(inst.name, inst.fmi_name(f.function), f.status, self.time_of(f.k),
+                                             inst.log_lines(),
                                              step_index=f.k))
         except BaseException:
             self._abort()

@@ -331,6 +331,10 @@ class ModelExchangeInstance(FMUInstance):
     def _refuse(self, function: str, text: str, status: int = 3):
         raise _Refused(function, status, f"{self.name}: {text}")
 
+    def fmi_name(self, function: str) -> str:
+        """The adapter's own functions (its doStep is the master's integration) keep their names."""
+        return function
+
     def asks_to_terminate(self) -> bool:
         """The FMU asked to end the simulation (terminateSimulation) in the last doStep."""
         return getattr(self, "_terminate_request", None) is not None

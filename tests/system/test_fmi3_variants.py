@@ -170,6 +170,9 @@ def test_a_discarded_fmi3_step_ends_the_run_legally_with_the_fmus_message(build_
         assert e.value.status == 2 and e.value.component == "controller"
         assert "input reference[1] = nan is not finite" in str(e.value)
         assert len(e.value.result["time"]) == 6
+        # the function that was called, as the FMU's log names it: FMI 3.0's, not the adapter's FMI 2.0 shape
+        assert e.value.function == "fmi3DoStep" and e.value.status_name == "fmi3Discard"
+        assert str(e.value).startswith("fmi3DoStep of component 'controller' returned fmi3Discard at t = 0.0025 s")
     finally:
         sim.close()
     inst = next(i for i in sim._instances if i.name == "controller")
