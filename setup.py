@@ -3,9 +3,9 @@
 Everything else is configured in ``pyproject.toml``. ``stewart-cosim`` builds its
 FMUs from the sources in ``fmus/``, packs the default system from ``ssp/`` and
 compares with the references in ``tests/data/reference/``; a clone finds them at
-the repository root (:mod:`cosim.tree`). For an installed wheel, :class:`BuildPyWithTree`
+the repository root (:mod:`stewart_cosim.tree`). For an installed wheel, :class:`BuildPyWithTree`
 copies these folders, with everything under them (``__pycache__`` and ``*.pyc``
-excepted), into the built package as ``cosim/_tree/``. ``MANIFEST.in`` grafts the same
+excepted), into the built package as ``stewart_cosim/_tree/``. ``MANIFEST.in`` grafts the same
 folders into the sdist, so a wheel built from the sdist has them too. Editable
 installs copy nothing: they read the clone itself.
 """
@@ -21,8 +21,8 @@ from setuptools.errors import FileError
 HERE = Path(__file__).resolve().parent
 #: folders of the source tree copied into the wheel, relative to the project root
 TREE = ("fmus", "ssp", "tests/data/reference")
-#: where they go inside the built ``cosim`` package (``cosim.tree.PACKAGED_TREE``)
-PACKAGED_TREE = Path("cosim") / "_tree"
+#: where they go inside the built ``stewart_cosim`` package (``stewart_cosim.tree.PACKAGED_TREE``)
+PACKAGED_TREE = Path("stewart_cosim") / "_tree"
 
 
 def tree_files(root: Path = HERE) -> Iterator[Tuple[Path, Path]]:
@@ -44,7 +44,7 @@ def tree_files(root: Path = HERE) -> Iterator[Tuple[Path, Path]]:
 
 
 class BuildPyWithTree(build_py):
-    """``build_py`` that also copies :data:`TREE` into ``build_lib/cosim/_tree`` (not for editable installs)."""
+    """``build_py`` that also copies :data:`TREE` into ``build_lib/stewart_cosim/_tree`` (not for editable installs)."""
 
     def run(self) -> None:
         super().run()

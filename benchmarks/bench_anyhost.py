@@ -108,7 +108,7 @@ def extract(fmu: Path, dest: Path) -> Path:
 
 
 def compile_host(work: Path) -> Path:
-    from cosim.native import fmi_headers, find_compiler
+    from cosim.fmi.compile import fmi_headers, find_compiler
 
     exe = work / "fmi2_host"
     cc = find_compiler()
@@ -165,7 +165,7 @@ def main(argv=None) -> int:
         args.steps, args.runs = 4000, 20
     from fmpy import read_model_description
 
-    from cosim.build import build_all
+    from stewart_cosim.build import build_all
 
     with tempfile.TemporaryDirectory(prefix="bench_anyhost_") as tmp:
         work = Path(tmp)

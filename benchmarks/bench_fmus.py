@@ -36,7 +36,7 @@ EMPTY = textwrap.dedent('''
 def build(tmp: Path):
     from pythonfmu.builder import FmuBuilder
 
-    from cosim.build import build_fmu
+    from stewart_cosim.build import build_fmu
 
     script = tmp / "BenchEmpty.py"
     script.write_text(EMPTY)

@@ -132,7 +132,7 @@ def time_reproduce(kernel: bool) -> float:
     env["STEWART_COSIM_KERNEL"] = "1" if kernel else "0"
     with tempfile.TemporaryDirectory(prefix="bench-reproduce-") as out:
         w0 = time.perf_counter()
-        proc = subprocess.run([sys.executable, "-m", "cosim.cli", "reproduce", "--out", out],
+        proc = subprocess.run([sys.executable, "-m", "stewart_cosim.cli", "reproduce", "--out", out],
                               env=env, capture_output=True, text=True, cwd=str(ROOT))
         if proc.returncode != 0:
             raise RuntimeError(f"reproduce exited {proc.returncode}: {proc.stderr[-500:]}")

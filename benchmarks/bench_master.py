@@ -18,7 +18,7 @@ connections, packed as an SSP by our writer. Variants:
    venv's ``lib/`` on ``LD_LIBRARY_PATH`` for ``libtbb.so.12``). Both are Jacobi.
 
 **default**: the project's system (plant + LADRC + excitation) from
-``cosim.system.default_ssp``: our master (Gauss-Seidel and Jacobi; no recorder,
+``stewart_cosim.system.default_ssp``: our master (Gauss-Seidel and Jacobi; no recorder,
 in-memory, CSV and HDF5 recorders), the floor, and libcosimpy/ecospy. First each
 other tool is tried on the package as it is (a short run compared with our
 Jacobi run: refused, or runs without applying our parameters); the timed runs use
@@ -489,7 +489,7 @@ def compatibility(ssp: Path, steps: int) -> List[str]:
 
 
 def bench_default(work: Path, steps: int, repeat: int, fmpy_ssp: bool, probe_steps: int) -> None:
-    from cosim.system import default_ssp
+    from stewart_cosim.system import default_ssp
 
     print("building and packing the default system ...", flush=True)
     ssp = default_ssp(work / "build")

@@ -1,6 +1,6 @@
 """Memory of long runs: our master on the default system with each recorder, measured side by side.
 
-The default system (plant + LADRC + excitation, ``cosim.system.default_ssp``) is run
+The default system (plant + LADRC + excitation, ``stewart_cosim.system.default_ssp``) is run
 for ``--duration`` simulated seconds (default 200 s = 400,000 steps of 0.5 ms),
 each variant in its own fresh child process, so that the peak resident set size
 (``VmHWM``) is that variant's alone:
@@ -222,7 +222,7 @@ def main(argv=None) -> None:
     ap.add_argument("--recorder", choices=("hdf5", "csv"), default="hdf5", help="recorder of --long")
     args = ap.parse_args(argv)
     if args.long is not None:
-        from cosim.system import default_ssp
+        from stewart_cosim.system import default_ssp
 
         t0 = time.perf_counter()
         with tempfile.TemporaryDirectory(prefix="bench_memory_") as tmp:
@@ -233,7 +233,7 @@ def main(argv=None) -> None:
         return
     if args.quick:
         args.duration, args.tracemalloc_steps = min(args.duration, 20.0), min(args.tracemalloc_steps, 2000)
-    from cosim.system import default_ssp
+    from stewart_cosim.system import default_ssp
 
     t_start = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench_memory_") as tmp:

@@ -111,8 +111,8 @@ def fmt(x: float, digits: int = 2) -> str:
 # --------------------------------------------------------------------------- building
 def build_empty_fmu(work: Path) -> Path:
     """``benchmarks/empty_fmu.c`` compiled and packed with its model description into ``work/BenchEmptyC.fmu``."""
-    from cosim.build import _platform_dir
-    from cosim.native import compile_shared, fmi_headers
+    from stewart_cosim.build import _platform_dir
+    from cosim.fmi.compile import compile_shared, fmi_headers
 
     guid = re.search(r'#define EMPTY_GUID "([^"]+)"', EMPTY_SOURCE.read_text()).group(1)
     lib = compile_shared([EMPTY_SOURCE], work / "lib", "BenchEmptyC", include_dirs=[fmi_headers("2")])
@@ -158,7 +158,7 @@ def numpy_system(default_ssp: Path, numpy_plant: Path, folder: Path) -> Path:
 def native_package_for_other_tools(native, folder: Path) -> Path:
     """A folder whose ``SystemStructure.ssd`` IS the native variant (libcosim and ecos read only that name).
 
-    ``native``: the :class:`cosim.system.RunnableSSP` of ``ssp/native.ssd``. The folder holds
+    ``native``: the :class:`stewart_cosim.system.RunnableSSP` of ``ssp/native.ssd``. The folder holds
     the variant as ``SystemStructure.ssd``, the ``.ssv`` files and the FMUs it names, under
     ``resources/`` as in the package.
     """
@@ -185,7 +185,7 @@ class Built:
 
 
 def build_everything(work: Path) -> Built:
-    from cosim.system import runnable_ssp
+    from stewart_cosim.system import runnable_ssp
 
     build_dir = work / "build"
     default = runnable_ssp(None, build_dir=build_dir)
@@ -322,7 +322,7 @@ class FmpySlave:
 
 
 def compile_host(work: Path) -> Path:
-    from cosim.native import find_compiler, fmi_headers
+    from cosim.fmi.compile import find_compiler, fmi_headers
 
     exe = work / "fmi2_host"
     cc = find_compiler()

@@ -1,6 +1,6 @@
 """Stepping cost of a nested system against the same system written flat, side by side.
 
-The default system (plant + LADRC + excitation, ``cosim.system.default_ssp``) as it is
+The default system (plant + LADRC + excitation, ``stewart_cosim.system.default_ssp``) as it is
 (flat), and rewritten with the plant and the controller inside a nested system
 ``Isolator`` two levels deep (``Isolator.Loop.plant``, ``Isolator.Loop.controller``):
 every connection between the excitation and the plant then runs through two levels of
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args(argv)
     from cosim import Simulation
-    from cosim.system import default_ssp
+    from stewart_cosim.system import default_ssp
 
     flat = Path(default_ssp())
     with tempfile.TemporaryDirectory() as tmp:

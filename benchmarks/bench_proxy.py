@@ -1,4 +1,4 @@
-"""What running a component out of process costs (``cosim.proxy``), and what durable recording costs.
+"""What running a component out of process costs (``cosim.fmi.proxy``), and what durable recording costs.
 
 ``python benchmarks/bench_proxy.py [--steps 4000] [--repeat 3] [--calls 20000] [--rows 4000]``
 
@@ -12,8 +12,8 @@
    (``ssp/native.ssd``: plant and controller in C, the excitation Python),
    ``cosim.Simulation`` without recorder, Gauss-Seidel, ``--steps`` steps: in process,
    the plant out of process, every component out of process. Only stepping is timed.
-3. **Durable recording**: per row, :class:`~cosim.recording.CSVRecorder` and
-   :class:`~cosim.recording.HDF5Recorder` buffered and with ``durable=True``, at the
+3. **Durable recording**: per row, :class:`~cosim.master.recording.CSVRecorder` and
+   :class:`~cosim.master.recording.HDF5Recorder` buffered and with ``durable=True``, at the
    width of the default system's outputs.
 
 Every variant is repeated ``--repeat`` times, interleaved so that load hits all alike;
@@ -49,8 +49,8 @@ def best(xs: List[float]) -> float:
 def _instance(fmu: Path, work: Path, proxied: bool, binaries):
     from fmpy import extract, read_model_description
 
-    from cosim.instance import FMUInstance
-    from cosim.proxy import prepare_out_of_process
+    from cosim.fmi.fmi2 import FMUInstance
+    from cosim.fmi.proxy import prepare_out_of_process
 
     unzip = work / ("unzip_p" if proxied else "unzip")
     extract(str(fmu), str(unzip))
@@ -132,7 +132,7 @@ def run_system(ssp, ssd_name, steps: int, proxied) -> float:
 
 
 def bench_systems(work: Path, steps: int, repeat: int) -> Dict[str, Dict[str, List[float]]]:
-    from cosim.system import runnable_ssp
+    from stewart_cosim.system import runnable_ssp
 
     build_dir = work / "build"
     default = runnable_ssp(None, build_dir=build_dir)
@@ -152,7 +152,7 @@ def bench_systems(work: Path, steps: int, repeat: int) -> Dict[str, Dict[str, Li
 def bench_recorders(work: Path, rows: int, repeat: int, width: int) -> Dict[str, List[float]]:
     import numpy as np
 
-    from cosim.recording import BusLayout, CSVRecorder, HDF5Recorder
+    from cosim.master.recording import BusLayout, CSVRecorder, HDF5Recorder
 
     layout = BusLayout()
     for i in range(width):
@@ -178,7 +178,7 @@ def bench_recorders(work: Path, rows: int, repeat: int, width: int) -> Dict[str,
 
 def default_width(work: Path) -> int:
     import cosim
-    from cosim.system import runnable_ssp
+    from stewart_cosim.system import runnable_ssp
 
     r = runnable_ssp(None, build_dir=work / "build")
     with cosim.Simulation(r.path, record=False) as sim:
@@ -199,7 +199,7 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     import platform
 
-    from cosim.proxy import build_proxy
+    from cosim.fmi.proxy import build_proxy
 
     print(f"# bench_proxy: Python {platform.python_version()}, {os.cpu_count()} CPUs, load "
           f"{os.getloadavg()[0]:.2f}; best of {args.repeat}")

@@ -76,7 +76,7 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory(prefix="profile_master_") as tmp:
         work = Path(tmp)
         if args.system == "default":
-            from cosim.system import default_ssp
+            from stewart_cosim.system import default_ssp
 
             ssp = default_ssp(work / "build")
         else:

@@ -14,7 +14,8 @@ results.
 """
 from __future__ import annotations
 
-from typing import Optional, Sequence
+import difflib
+from typing import List, Optional, Sequence
 
 __all__ = [
     "CosimError",
@@ -24,6 +25,7 @@ __all__ = [
     "ParameterBindingError",
     "UnknownVariableError",
     "STATUS_NAMES",
+    "close_matches",
 ]
 
 #: FMI 2.0 status codes (fmi2Status) and their names
@@ -239,3 +241,8 @@ class UnknownVariableError(CosimError, LookupError):
 
     def __str__(self) -> str:  # LookupError would quote the message like a KeyError
         return self.args[0]
+
+
+def close_matches(name: str, candidates, n: int = 5) -> List[str]:
+    """Up to ``n`` names similar to ``name`` (difflib), best first: the "did you mean" of error messages."""
+    return difflib.get_close_matches(name, list(candidates), n=n, cutoff=0.5)

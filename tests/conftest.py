@@ -28,7 +28,7 @@ def fmu_dir(tmp_path_factory):
 @pytest.fixture(scope="session")
 def build(fmu_dir):
     """``build(name)`` returns the path of that FMU, built once per test session."""
-    from cosim.build import build_fmu
+    from stewart_cosim.build import build_fmu
 
     def _build(name):
         return build_fmu(name, fmu_dir)
@@ -44,7 +44,7 @@ def rng():
 @pytest.fixture(scope="session")
 def default_ssp(tmp_path_factory):
     """The default system packed with freshly built FMUs, once per session."""
-    from cosim.system import default_ssp as pack
+    from stewart_cosim.system import default_ssp as pack
 
     return pack(tmp_path_factory.mktemp("system"))
 

@@ -133,12 +133,12 @@ def closed_loop(default_ssp) -> ClosedLoop:
 def system_parameters(default_ssp, host_fmus) -> Dict[str, List[Parameter]]:
     """``{component: [(type, vr, value), ...]}``: what the master sets before initialization.
 
-    The values :func:`cosim.inspection.parameter_table` resolves for ``ladrc_500_500``
+    The values :func:`stewart_cosim.inspection.parameter_table` resolves for ``ladrc_500_500``
     (the SSD's bindings, then the set) that are not the FMU's own start values:
     parameters, and unconnected inputs bound to a value (the plant's
     ``payload.wrench``, the controller's ``reference``).
     """
-    from cosim.inspection import PARAMETER_CAUSALITIES, parameter_table
+    from stewart_cosim.inspection import PARAMETER_CAUSALITIES, parameter_table
 
     table = parameter_table(default_ssp, parameter_set=PARAMETER_SET,
                             causalities=tuple(PARAMETER_CAUSALITIES) + ("input",))

@@ -21,8 +21,8 @@ PAIRS = {"controller": ("LADRCNative3", "LADRCNative"), "plant": ("StewartPlatfo
 @pytest.fixture(scope="module")
 def fmus(fmu_dir):
     """The FMI 3.0 native FMUs and their FMI 2.0 twins, built into the session's FMU folder."""
-    from cosim.native import CompilerNotFound
-    from cosim.native_fmus import build_native_fmu
+    from cosim.fmi.compile import CompilerNotFound
+    from stewart_cosim.native_fmus import build_native_fmu
 
     try:
         return {k: (build_native_fmu(a, fmu_dir), build_native_fmu(b, fmu_dir)) for k, (a, b) in PAIRS.items()}
@@ -157,7 +157,7 @@ def _md_with(fmu, tmp_path, extra_xml):
      "structural parameters are supported only as fixed array dimensions"),
 ], ids=["clock", "binary", "uint64", "uint32-structural", "structural"])
 def test_the_adapter_refuses_what_it_cannot_run_naming_component_and_variable(fmus, tmp_path, xml, fragment):
-    from cosim.fmi3 import UnsupportedFMI3Error, flat_model_description
+    from cosim.fmi.fmi3 import UnsupportedFMI3Error, flat_model_description
 
     md = _md_with(fmus["controller"][0], tmp_path, xml)
     with pytest.raises(UnsupportedFMI3Error) as e:
@@ -166,7 +166,7 @@ def test_the_adapter_refuses_what_it_cannot_run_naming_component_and_variable(fm
 
 
 def test_a_structural_parameter_that_fixes_a_dimension_is_accepted(fmus, tmp_path):
-    from cosim.fmi3 import flat_model_description
+    from cosim.fmi.fmi3 import flat_model_description
 
     xml = ('<UInt64 name="n" valueReference="905" causality="structuralParameter" variability="fixed" start="2"/>'
            '<Float64 name="gain" valueReference="906" causality="parameter" variability="tunable" start="1 2">'
@@ -179,7 +179,7 @@ def test_a_structural_parameter_that_fixes_a_dimension_is_accepted(fmus, tmp_pat
 
 
 def test_the_master_refuses_an_fmu_without_co_simulation_or_model_exchange_naming_the_component(fmus, tmp_path):
-    from cosim.components import master_view
+    from cosim.fmi.components import master_view
     from cosim.errors import CosimError
 
     md = _md_with(fmus["controller"][0], tmp_path, "")
@@ -214,7 +214,7 @@ def _fmpy_replay(fmu, tmp, in_vrs, out_vr, n_out, steps, h):
 def test_a_plain_c_host_with_an_empty_environment_gives_fmpys_numbers(fmus, component, inputs, output, tmp_path):
     from fmpy import extract, platform_tuple
 
-    from cosim.native import CompilerNotFound, fmi_headers, find_compiler
+    from cosim.fmi.compile import CompilerNotFound, fmi_headers, find_compiler
 
     try:
         cc = find_compiler()

@@ -31,8 +31,8 @@ def folders(tmp_path_factory):
     """``{model identifier: (extracted folder, model description)}`` for the six FMUs."""
     from fmpy import read_model_description
 
-    from cosim.build import build_fmu
-    from cosim.native_fmus import build_native_fmu
+    from stewart_cosim.build import build_fmu
+    from stewart_cosim.native_fmus import build_native_fmu
 
     build = tmp_path_factory.mktemp("misuse_build")
     root = tmp_path_factory.mktemp("misuse_fmus")

@@ -43,7 +43,7 @@ def excitation_fmus(tmp_path_factory, host_fmus):
     """``(python, native)`` HostFMUs: the session's BaseExcitation and the native one built here."""
     from fmpy import read_model_description
 
-    from cosim.native_fmus import build_native_fmu
+    from stewart_cosim.native_fmus import build_native_fmu
 
     fmu = build_native_fmu("BaseExcitationNative", tmp_path_factory.mktemp("native_excitation"))
     folder = tmp_path_factory.mktemp("native_excitation_extracted") / "BaseExcitationNative"
@@ -60,7 +60,7 @@ def _parameters(fmu: HostFMU, values):
 
 
 def test_the_binary_needs_libc_and_libm_only_and_validates(excitation_fmus):
-    from cosim.build import check_fmu
+    from stewart_cosim.build import check_fmu
 
     python, native, fmu = excitation_fmus
     lib = native.directory / "binaries" / "linux64" / "BaseExcitationNative.so"
@@ -131,7 +131,7 @@ def _refusal(fmu: HostFMU, values):
     from fmpy import read_model_description
 
     from cosim import FMICallError
-    from cosim.instance import FMUInstance
+    from cosim.fmi.fmi2 import FMUInstance
 
     md = read_model_description(str(fmu.directory / "modelDescription.xml"), validate=False)
     inst = FMUInstance("excitation", md, str(fmu.directory))

@@ -26,7 +26,7 @@ def native_fmus(tmp_path_factory):
     """``{component: (fmu path, HostFMU)}``: the native FMUs, built into a folder of their own."""
     from fmpy import read_model_description
 
-    from cosim.native_fmus import build_native_fmu
+    from stewart_cosim.native_fmus import build_native_fmu
 
     out = {}
     root = tmp_path_factory.mktemp("native_extracted")
@@ -43,7 +43,7 @@ def native_fmus(tmp_path_factory):
 
 @pytest.mark.parametrize("component", list(NATIVE), ids=list(NATIVE.values()))
 def test_the_binary_needs_libc_and_libm_only_and_validates(native_fmus, component):
-    from cosim.build import check_fmu
+    from stewart_cosim.build import check_fmu
 
     fmu, host = native_fmus[component]
     lib = host.directory / "binaries" / "linux64" / f"{host.model_identifier}.so"

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-import cosim.build as B
+import stewart_cosim.build as B
 
 pytestmark = pytest.mark.fmu
 
@@ -131,13 +131,13 @@ def test_target_env_prepares_a_python_and_retargets_the_fmu(default_ssp, host_wi
 def test_without_a_compiler_the_build_keeps_pythonfmus_binary_and_says_so(tmp_path, monkeypatch, caplog):
     """No C compiler: a warning naming what is lost, an FMU that still validates (pythonfmu's
     binary, Python hosts only) and a model description that says which binary it has."""
-    from cosim import native
+    from cosim.fmi import compile as native
 
     def no_compiler(*a, **k):
         raise native.CompilerNotFound("no C compiler found (tried cc, gcc, clang on PATH); install one")
 
     monkeypatch.setattr(native, "compile_shared", no_compiler)
-    with caplog.at_level(logging.WARNING, logger="cosim.build"):
+    with caplog.at_level(logging.WARNING, logger="stewart_cosim.build"):
         fmu = B.build_fmu("BaseExcitation", tmp_path, force=True)
     assert "keeps pythonfmu's binary, which runs in Python hosts only" in caplog.text
     assert "no C compiler found" in caplog.text

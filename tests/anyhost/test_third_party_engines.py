@@ -1,7 +1,7 @@
 """Third-party co-simulation engines run our packed SSP from C and agree with our master.
 
 Two C programs in ``tests/hosts`` load ``StewartIsolation.ssp`` (the default system as
-:func:`cosim.system.default_ssp` packs it) through an engine's public C library, step
+:func:`stewart_cosim.system.default_ssp` packs it) through an engine's public C library, step
 it one communication step at a time and write the payload motion
 ``plant.payload.pose[1..6]`` (and ``excitation.base.pose[1]``) after every step to a
 CSV file:
@@ -427,9 +427,9 @@ def test_libcosimc_at_an_exact_step_matches_our_master(libcosimc_run, exact_step
 def native_exact_system(host_dir) -> Path:
     """``ssp/native.ssd`` (native plant, controller and excitation) packed as the package's SystemStructure.ssd
     (libcosim and ecos read that one), with the controller bound to the exact step of :data:`EXACT_BINDINGS`."""
-    from cosim.native_fmus import build_native_fmu
+    from stewart_cosim.native_fmus import build_native_fmu
     from cosim.ssp import pack_ssp
-    from cosim.system import SSP_SOURCE
+    from stewart_cosim.system import SSP_SOURCE
 
     fmus = host_dir / "native_fmus"
     files = {"SystemStructure.ssd": SSP_SOURCE / "native.ssd",

@@ -32,7 +32,7 @@ SCRIPT = textwrap.dedent("""
 
 @pytest.fixture(scope="module")
 def every_fmu(build, tmp_path_factory):
-    from cosim.native_fmus import NATIVE_SOURCES, build_native_fmu
+    from stewart_cosim.native_fmus import NATIVE_SOURCES, build_native_fmu
 
     native = tmp_path_factory.mktemp("native_defaults")
     out = {name: build(name) for name in PYTHON_FMUS}

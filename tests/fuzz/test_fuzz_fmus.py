@@ -222,8 +222,8 @@ def native(tmp_path_factory):
     """``{name: (model description, extracted folder)}`` of the native FMUs as ``stewart-cosim build`` builds them."""
     from fmpy import read_model_description
 
-    from cosim import native as N
-    from cosim.native_fmus import build_native_fmu
+    from cosim.fmi import compile as N
+    from stewart_cosim.native_fmus import build_native_fmu
 
     try:
         N.find_compiler()

@@ -7,7 +7,7 @@ connectors and connections are drawn from those variables and then disturbed
 (kind, type, unit changed; names that exist nowhere). The master's set-up
 (:class:`cosim.Simulation`: model descriptions, connection checks, parameter
 resolution, stepping order, recording layout; nothing instantiated), the
-validation report (:func:`cosim.inspection.check_system` without initialization)
+validation report (:func:`stewart_cosim.inspection.check_system` without initialization)
 and the parameter table must either work or raise the project's typed errors
 (:class:`~cosim.errors.CosimError`), never anything else.
 """
@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from cosim import Simulation
 from cosim import ssp as S
 from cosim.errors import ConnectionCheckError, CosimError
-from cosim.inspection import check_system, parameter_table
+from stewart_cosim.inspection import check_system, parameter_table
 from fuzzkit import (CAUSALITIES, FAST_FEW, SLOW_FEW, TYPES, VARIABILITIES, hostile_text, model_description_xml,
                      variable_names, write_fake_fmu)
 

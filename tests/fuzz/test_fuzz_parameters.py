@@ -12,9 +12,9 @@ from hypothesis import example, given
 from hypothesis import strategies as st
 
 from cosim import Simulation
-from cosim.cli import main
+from stewart_cosim.cli import main
 from cosim.errors import CosimError, ParameterBindingError, UnknownVariableError
-from cosim.parameters import convert_value, parse_set_options
+from cosim.master.parameters import convert_value, parse_set_options
 from fuzzkit import FAST, FAST_FEW, SLOW, SLOW_FEW, hostile_text, hostile_values, variable_names, write_fake_system
 
 INT32 = (-2 ** 31, 2 ** 31 - 1)

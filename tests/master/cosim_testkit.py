@@ -41,8 +41,8 @@ _BUILD = (
 
 def build_fmus(scripts: Iterable[Path], dest: Path) -> None:
     """Build pythonfmu FMUs from slave scripts in one subprocess, then give them the project's
-    FMI binary (:func:`cosim.build.attach_pyfmu`), as ``stewart-cosim build`` does."""
-    from cosim.build import attach_pyfmu
+    FMI binary (:func:`stewart_cosim.build.attach_pyfmu`), as ``stewart-cosim build`` does."""
+    from stewart_cosim.build import attach_pyfmu
 
     dest.mkdir(parents=True, exist_ok=True)
     proc = subprocess.run([sys.executable, "-c", _BUILD, str(dest), *map(str, scripts)],

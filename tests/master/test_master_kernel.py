@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import cosim.kernel as sk
+import cosim.master.kernel as sk
 from cosim import CosimError, CSVRecorder, FMICallError, MemoryRecorder, Observer, Simulation
 from cosim.ssp import Connection, LinearTransformation
 

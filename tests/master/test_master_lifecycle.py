@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from cosim import Simulation, simulate_ssp
-from cosim.parameters import parse_set_options
+from cosim.master.parameters import parse_set_options
 
 H = 1e-3
 

@@ -22,6 +22,8 @@ import pytest
 from cosim import Simulation, simulate_ssp
 from cosim import ssp as S
 from cosim.errors import SSPError
+from cosim.ssp.read import _structure_from_element
+from cosim.ssp.xmlutil import _parse_xml
 
 from cosim_testkit import connectors_from_fmu
 
@@ -148,7 +150,7 @@ def test_written_back_nested_and_read_to_the_same_flat_system(tmp_path, fmus):
     S.write_ssd(first, again_path)
     text = again_path.read_text()
     assert text.count("<ssd:System ") == 3  # Top, Sub, Inner
-    again = S._structure_from_element(S._parse_xml(again_path.read_bytes(), str(again_path)), str(again_path), None)
+    again = _structure_from_element(_parse_xml(again_path.read_bytes(), str(again_path)), str(again_path), None)
     assert [c.name for c in again.system.components] == [c.name for c in first.system.components]
     assert [(c.start, c.end) for c in again.system.connections] == [(c.start, c.end) for c in first.system.connections]
     assert set(again.system.aliases) == set(first.system.aliases)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from cosim import Simulation, simulate_ssp
-from cosim.coupling import Endpoint, Link, dataflow_order, stepping_order
+from cosim.master.coupling import Endpoint, Link, dataflow_order, stepping_order
 from cosim.ssp import Connection
 
 H = 1e-3

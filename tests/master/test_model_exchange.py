@@ -1,4 +1,4 @@
-"""FMI 2.0 model exchange in the master (cosim.model_exchange), on a bouncing ball with every
+"""FMI 2.0 model exchange in the master (cosim.fmi.fmi2_me), on a bouncing ball with every
 kind of event (tests/master/me_fmu/bouncing_ball.c over the native FMI layer).
 
 The ball's motion is piecewise quadratic, which the fourth-order Runge-Kutta method integrates
@@ -18,8 +18,8 @@ import pytest
 import cosim
 from cosim import ssp as S
 from cosim.errors import CosimError, FMICallError
-from cosim.instance import FMUInstance
-from cosim.model_exchange import ModelExchangeInstance
+from cosim.fmi.fmi2 import FMUInstance
+from cosim.fmi.fmi2_me import ModelExchangeInstance
 
 sys.path.insert(0, str(Path(__file__).parent / "me_fmu"))
 from build_ball import build_ball  # noqa: E402
@@ -196,7 +196,7 @@ def test_an_input_is_held_over_the_step(make_ssp, balls):
 
 
 def test_the_command_line_option(make_ssp, balls, tmp_path, capsys):
-    from cosim.cli import _model_exchange_option, main
+    from stewart_cosim.cli import _model_exchange_option, main
 
     assert _model_exchange_option(["ball:solver=cvode,substeps=4", "other"]) == {
         "ball": {"solver": "cvode", "substeps": "4"}, "other": True}
@@ -313,7 +313,7 @@ def test_the_components_ssp_implementation_is_honoured(implementation, kinds, ex
     from types import SimpleNamespace
 
     from cosim.errors import CosimError
-    from cosim.model_exchange import ModelExchangeSettings, component_settings
+    from cosim.fmi.fmi2_me import ModelExchangeSettings, component_settings
     from cosim.ssp import Component
 
     comp = Component("c", "resources/c.fmu", implementation=implementation)

@@ -1,4 +1,4 @@
-"""FMI 3.0 model exchange in the master (cosim.model_exchange3), on the FMI 3.0 bouncing ball
+"""FMI 3.0 model exchange in the master (cosim.fmi.fmi3_me), on the FMI 3.0 bouncing ball
 (tests/master/me_fmu/bouncing_ball3.c: the physics of the FMI 2.0 ball, bouncing_ball.c, on FMI
 3.0's API; its model description hand-written in build_ball3.py).
 
@@ -16,8 +16,8 @@ import pytest
 
 import cosim
 from cosim.errors import CosimError, FMICallError
-from cosim.model_exchange import ModelExchangeInstance
-from cosim.model_exchange3 import FMI3ModelExchangeInstance
+from cosim.fmi.fmi2_me import ModelExchangeInstance
+from cosim.fmi.fmi3_me import FMI3ModelExchangeInstance
 
 sys.path.insert(0, str(Path(__file__).parent / "me_fmu"))
 from build_ball import build_ball  # noqa: E402
@@ -136,7 +136,7 @@ def test_reset_runs_the_same_again(make_ssp, balls):
 
 
 def test_the_adapters_messages_name_the_fmi3_functions():
-    from cosim.model_exchange3 import _fmi3_names
+    from cosim.fmi.fmi3_me import _fmi3_names
 
     assert _fmi3_names("fmi2GetDerivatives returned fmi2Discard at t = 0.5 s; fmi2GetDerivativesX") == \
         "fmi3GetContinuousStateDerivatives returned fmi3Discard at t = 0.5 s; fmi2GetDerivativesX"

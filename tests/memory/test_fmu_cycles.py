@@ -56,8 +56,8 @@ def extracted(build, tmp_path_factory):
     """``name -> (model description, extracted folder)`` for the five FMUs, built for this session."""
     from fmpy import read_model_description
 
-    from cosim import native as N
-    from cosim.native_fmus import build_native_fmu
+    from cosim.fmi import compile as N
+    from stewart_cosim.native_fmus import build_native_fmu
 
     out = {}
     root = tmp_path_factory.mktemp("cycles")

@@ -5,7 +5,7 @@ copied to a temporary folder and ``python -m build`` makes an sdist there and a
 wheel from that sdist (so the sdist round trip is checked too); a fresh virtual
 environment outside the clone gets the wheel and its dependencies with pip. Then
 the same commands run twice, each in an empty folder: with the fresh
-environment's ``stewart-cosim`` (the wheel: :data:`cosim.tree.TREE_ROOT` is the
+environment's ``stewart-cosim`` (the wheel: :data:`stewart_cosim.tree.TREE_ROOT` is the
 installed ``cosim/_tree``) and with this environment's (the editable install:
 the repository root)::
 
@@ -128,7 +128,7 @@ class Venv:
     root: Path
     bin: Path
     package: Path  #: the installed cosim package folder
-    tree_root: Path  #: cosim.tree.TREE_ROOT there
+    tree_root: Path  #: stewart_cosim.tree.TREE_ROOT there
     from_clone: bool
 
 
@@ -142,7 +142,7 @@ def venv(dists, tmp_path_factory) -> Venv:
     _check([str(bin_dir / "python"), "-m", "pip", "install", "--disable-pip-version-check", "--quiet",
             str(dists.wheel)], cwd=root.parent, env=_env(bin_dir))
     probe = _check([str(bin_dir / "python"), "-c",
-                    "import json, cosim, cosim.tree as t; print(json.dumps([cosim.__file__, str(t.TREE_ROOT), "
+                    "import json, cosim, stewart_cosim.tree as t; print(json.dumps([cosim.__file__, str(t.TREE_ROOT), "
                     "t.FROM_CLONE]))"], cwd=root.parent, env=_env(bin_dir))
     init, tree_root, from_clone = json.loads(probe.stdout)
     return Venv(root, bin_dir, Path(init).parent, Path(tree_root), from_clone)
@@ -219,7 +219,7 @@ def test_installed_package_reads_its_own_copy_of_the_tree(venv):
     assert venv.from_clone is False
     assert venv.tree_root == venv.package / "_tree"
     assert venv.root.resolve() in venv.package.resolve().parents
-    from cosim.tree import FROM_CLONE, TREE_ROOT
+    from stewart_cosim.tree import FROM_CLONE, TREE_ROOT
 
     assert FROM_CLONE is True and TREE_ROOT == REPO  # these tests run from the editable install
 

@@ -1,6 +1,6 @@
 """Build CrashTest (``fmus/testing/crash_fmu.c``), the FMU that segfaults, exits or hangs on request.
 
-:func:`build_crash_fmu` compiles it with :mod:`cosim.native` (cached) and packs it with
+:func:`build_crash_fmu` compiles it with :mod:`cosim.fmi.compile` (cached) and packs it with
 the model description below into ``CrashTest.fmu``. Its variables are those of the C
 file's header comment; ``crash_mode`` 1 segfaults, 2 calls ``exit(3)``, 3 hangs, 4
 aborts, 5 asks to end the simulation, in the first step that starts at or after
@@ -59,8 +59,8 @@ MODEL_DESCRIPTION = """<?xml version="1.0" encoding="UTF-8"?>
 
 def build_crash_fmu(work: Path) -> Path:
     """``work/CrashTest.fmu``, compiled for this machine."""
-    from cosim.build import _platform_dir
-    from cosim.native import compile_shared, fmi_headers
+    from stewart_cosim.build import _platform_dir
+    from cosim.fmi.compile import compile_shared, fmi_headers
 
     guid = re.search(r'#define CRASH_GUID "([^"]+)"', CRASH_SOURCE.read_text()).group(1)
     lib = compile_shared([CRASH_SOURCE], work / "lib", "CrashTest", include_dirs=[fmi_headers("2")])

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cosim import FMICallError, Simulation, simulate_ssp
-from cosim.cli import main
+from stewart_cosim.cli import main
 
 from crashkit import CRASH_TIME, STEP, STOP_TIME, crash
 
@@ -42,7 +42,7 @@ def test_an_fmus_request_to_end_the_simulation_ends_it_cleanly(crash_system, out
 
 def test_a_plain_discard_stays_an_error(crash_system, monkeypatch):
     """The same step refused, but the FMU does not say fmi2Terminated: an FMICallError, rows kept."""
-    from cosim.instance import FMUInstance
+    from cosim.fmi.fmi2 import FMUInstance
 
     monkeypatch.setattr(FMUInstance, "asks_to_terminate", lambda self: False)
     with pytest.raises(FMICallError) as e:

@@ -1,4 +1,4 @@
-"""Components run out of process (cosim.proxy): crashes end the run with an error, results kept.
+"""Components run out of process (cosim.fmi.proxy): crashes end the run with an error, results kept.
 
 The system is ``conftest.py``'s: source -> vendor (CrashTest) -> sink (CrashTest), step 1 ms;
 the vendor misbehaves in the step that starts at t = 0.05 s (k = 50), so the last completed
@@ -20,8 +20,8 @@ import pytest
 
 import cosim
 from cosim.errors import FMICallError
-from cosim.proxy import OutOfProcessError
-from cosim.recording import CSVRecorder, HDF5Recorder
+from cosim.fmi.proxy import OutOfProcessError
+from cosim.master.recording import CSVRecorder, HDF5Recorder
 
 from crashkit import CRASH_TIME, STEP, STOP_TIME, child_processes, crash
 
@@ -142,13 +142,13 @@ def test_bad_out_of_process_arguments_are_refused_with_the_name(crash_system, sp
 
 
 def test_without_a_compiler_the_error_says_what_is_needed(crash_system, monkeypatch):
-    import cosim.native
+    import cosim.fmi.compile
     from cosim.errors import CosimError
 
     def no_compiler():
-        raise cosim.native.CompilerNotFound("no C compiler found (tried cc, gcc, clang on PATH)")
+        raise cosim.fmi.compile.CompilerNotFound("no C compiler found (tried cc, gcc, clang on PATH)")
 
-    monkeypatch.setattr(cosim.native, "find_compiler", no_compiler)
+    monkeypatch.setattr(cosim.fmi.compile, "find_compiler", no_compiler)
     with pytest.raises(CosimError, match="running a component out of process needs a C compiler"):
         cosim.Simulation(crash_system, out_of_process=["vendor"])
 
@@ -157,7 +157,7 @@ def test_without_a_compiler_the_error_says_what_is_needed(crash_system, monkeypa
 IN_PROCESS_RUN = textwrap.dedent("""\
     import sys
     import cosim
-    from cosim.recording import CSVRecorder, HDF5Recorder
+    from cosim.master.recording import CSVRecorder, HDF5Recorder
     ssp, folder, durable, mode, t_crash, stop = sys.argv[1:]
     durable = durable == "1"
     recorders = [CSVRecorder(folder + "/run.csv", durable=durable), HDF5Recorder(folder + "/run.h5", durable=durable)]
@@ -200,7 +200,7 @@ def test_buffered_files_lose_the_rows_of_a_crashed_process(crash_system, tmp_pat
 # --------------------------------------------------------------------------- command line
 def test_cli_run_out_of_process_names_the_component_and_keeps_the_csv(crash_system, healthy, tmp_path):
     out = tmp_path / "cli.csv"
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(crash_system), "--stop-time",
+    proc = subprocess.run([sys.executable, "-m", "stewart_cosim.cli", "run", str(crash_system), "--stop-time",
                            repr(STOP_TIME), "--out-of-process", "vendor", "--set", "vendor.crash_mode=1",
                            "--set", f"vendor.crash_time={CRASH_TIME!r}", "--csv", str(out)],
                           capture_output=True, text=True, timeout=120)
@@ -246,7 +246,7 @@ def test_an_explicit_empty_list_overrides_the_ssd(annotated_system, healthy):
 
 def test_cli_run_durable_keeps_the_rows_when_the_master_itself_crashes(crash_system, healthy, tmp_path):
     out = tmp_path / "durable.csv"
-    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(crash_system), "--stop-time",
+    proc = subprocess.run([sys.executable, "-m", "stewart_cosim.cli", "run", str(crash_system), "--stop-time",
                            repr(STOP_TIME), "--durable", "--set", "vendor.crash_mode=1",
                            "--set", f"vendor.crash_time={CRASH_TIME!r}", "--csv", str(out)],
                           capture_output=True, text=True, timeout=120)

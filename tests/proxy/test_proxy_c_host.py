@@ -19,7 +19,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def c_host(tmp_path_factory) -> Path:
-    from cosim.native import compile_executable, fmi_headers
+    from cosim.fmi.compile import compile_executable, fmi_headers
 
     return compile_executable([REPO / "tests" / "hosts" / "fmi2_host.c"], tmp_path_factory.mktemp("host"),
                               "fmi2_host", [fmi_headers("2")], ["dl", "m"])
@@ -27,7 +27,7 @@ def c_host(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def proxied_crash(crash_fmu, tmp_path_factory) -> Path:
-    from cosim.proxy import prepare_out_of_process
+    from cosim.fmi.proxy import prepare_out_of_process
 
     work = tmp_path_factory.mktemp("c_host_fmu")
     with zipfile.ZipFile(crash_fmu) as z:

@@ -2,7 +2,7 @@
 
 ``default_system`` is ``tests/conftest.py``'s ``default_ssp`` (the three FMUs built
 into a session folder and ``StewartIsolation.ssp`` packed there by
-:func:`cosim.system.default_ssp`, as ``stewart-cosim build`` and ``stewart-cosim run``
+:func:`stewart_cosim.system.default_ssp`, as ``stewart-cosim build`` and ``stewart-cosim run``
 without an SSP do) with the paths of its FMUs. Every test that needs it is marked
 ``fmu``.
 """
@@ -60,7 +60,7 @@ def load_script():
 @pytest.fixture
 def cli(capsys):
     """``cli("run", "...", ...) -> (exit code, stdout, stderr)``: the command line, in this process."""
-    from cosim.cli import main
+    from stewart_cosim.cli import main
 
     def run(*argv):
         code = main([str(a) for a in argv])

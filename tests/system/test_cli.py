@@ -1,6 +1,6 @@
 """The ``stewart-cosim`` command line on the default system: build, run, validate, params.
 
-Most tests call :func:`cosim.cli.main` in this process (the ``cli`` fixture: exit
+Most tests call :func:`stewart_cosim.cli.main` in this process (the ``cli`` fixture: exit
 code, stdout, stderr); one runs the installed console script in a fresh folder,
 as a user would: ``stewart-cosim build`` then ``stewart-cosim run
 build/StewartIsolation.ssp --stop-time 1``.
@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.cli import EXIT_CODES, main
+from stewart_cosim.cli import EXIT_CODES, main
 
 REPO = Path(__file__).resolve().parents[2]
 H = 5e-4
@@ -75,7 +75,7 @@ class TestHelp:
         assert code == 2 and message in err
 
     def test_registration_hook_adds_a_subcommand(self, cli, monkeypatch):
-        import cosim.cli as C
+        import stewart_cosim.cli as C
 
         def add_parser(sub):
             p = sub.add_parser("hello", help="say hello", description="example: stewart-cosim hello")
@@ -254,7 +254,7 @@ class TestRunErrors:
 
     def test_interrupt_keeps_the_rows_recorded_so_far(self, cli, default_system, tmp_path, monkeypatch):
         """Ctrl-C after the first 200 steps: exit 130, those rows (and t_0) are in the CSV."""
-        from cosim.master import Simulation
+        from cosim.master.simulation import Simulation
 
         advance = Simulation.advance
         calls = []
@@ -296,12 +296,12 @@ class TestRunErrors:
 
 
 def test_build_failure_exits_8(cli, tmp_path, monkeypatch):
-    import cosim.build
+    import stewart_cosim.build
 
     def broken(name, out_dir, force=False):
-        raise cosim.build.BuildError(f"FMU {name}: pythonfmu build failed: (simulated)")
+        raise stewart_cosim.build.BuildError(f"FMU {name}: pythonfmu build failed: (simulated)")
 
-    monkeypatch.setattr(cosim.build, "build_fmu", broken)
+    monkeypatch.setattr(stewart_cosim.build, "build_fmu", broken)
     code, _, err = cli("build", "--out", tmp_path)
     assert code == 8
     assert "building an FMU failed (BuildError, exit code 8)" in err and "(simulated)" in err

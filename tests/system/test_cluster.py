@@ -2,7 +2,7 @@
 
 The workers run in a folder of their own, so a path that the client's command names
 (the default relative ``build/StewartIsolation.ssp``) does not exist for them: the
-package reaches them as bytes (:mod:`cosim.cluster`). Each run is compared with a
+package reaches them as bytes (:mod:`cosim.analysis.cluster`). Each run is compared with a
 run in one process, number for number. A worker killed while it runs a point costs
 nothing but time. A scheduler that is not there is one short message.
 """
@@ -24,8 +24,8 @@ from typing import Dict, List, Optional
 
 import pytest
 
-from cosim.analysis import stepped_sine
-from cosim.cluster import TASK_PREFIX, check_platform
+from cosim.analysis.frequency import stepped_sine
+from cosim.analysis.cluster import TASK_PREFIX, check_platform
 from cosim.errors import SSPError
 
 pytestmark = pytest.mark.fmu
@@ -194,7 +194,7 @@ def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(clus
     """A variant ``.ssd`` in a folder that holds its FMUs (the Python plant with our FMI binary, the native
     controller): packed on the client, cached on the workers under the packed archive's hash, and equal to
     the local run. (The address without ``tcp://``, as a user may type it.)"""
-    from cosim.system import SSP_SOURCE, runnable_ssp
+    from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
     packed = runnable_ssp(SSP_SOURCE / "native_controller.ssd", client_dir / "build")  # builds LADRCNative
     variant = client_dir / "variant"
@@ -350,11 +350,11 @@ def test_a_scheduler_that_dies_mid_run_is_one_message(own_cluster, client_dir):
 
 
 def test_a_scheduler_without_workers_is_reported(own_cluster, monkeypatch, default_system):
-    import cosim.cluster
-    from cosim.cluster import ClusterError
+    import cosim.analysis.cluster
+    from cosim.analysis.cluster import ClusterError
 
     cluster = own_cluster(n=0)
-    monkeypatch.setattr(cosim.cluster, "NO_WORKERS_TIMEOUT", 1.0)
+    monkeypatch.setattr(cosim.analysis.cluster, "NO_WORKERS_TIMEOUT", 1.0)
     t0 = time.monotonic()
     with pytest.raises(ClusterError) as e:
         stepped_sine(default_system.ssp, IN, OUT, [60.0], cluster=cluster.address)
@@ -369,11 +369,11 @@ def test_a_cluster_that_loses_all_its_workers_is_reported(own_cluster, monkeypat
     run stops, naming them."""
     import threading
 
-    import cosim.cluster
-    from cosim.cluster import ClusterError
+    import cosim.analysis.cluster
+    from cosim.analysis.cluster import ClusterError
 
     cluster = own_cluster(n=1)
-    monkeypatch.setattr(cosim.cluster, "NO_WORKERS_TIMEOUT", 2.0)
+    monkeypatch.setattr(cosim.analysis.cluster, "NO_WORKERS_TIMEOUT", 2.0)
 
     def kill_when_busy():
         while not any(cluster.client.run(lambda dask_worker: [str(t.key) for t in dask_worker.state.executing])

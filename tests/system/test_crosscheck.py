@@ -9,9 +9,10 @@ band); we also assert a band 50x tighter, because the measured agreement is abou
 import numpy as np
 import pytest
 
-from cosim.analysis import broadband, stepped_sine
-from cosim.experiments.analytic import AnalyticSystem
-from cosim.experiments.paper import BASE_X, FIG6, PAYLOAD_X
+from cosim.analysis.frequency import stepped_sine
+from stewart_cosim.broadband import broadband
+from stewart_cosim.experiments.analytic import AnalyticSystem
+from stewart_cosim.experiments.paper import BASE_X, FIG6, PAYLOAD_X
 
 pytestmark = pytest.mark.fmu
 

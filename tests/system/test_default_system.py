@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from cosim import SSPError, simulate_ssp, validate_ssd, validate_ssv
-from cosim.system import runnable_ssp
+from stewart_cosim.system import runnable_ssp
 
 REPO = Path(__file__).resolve().parents[2]
 SSP_DIR = REPO / "ssp"

@@ -1,7 +1,7 @@
 """FMI 3.0 in the system: variant SSDs whose controller (``ssp/fmi3_controller.ssd``) or plant and
 controller (``ssp/fmi3.ssd``) are the native FMUs exported as FMI 3.0 co-simulation (``LADRCNative3``,
 ``StewartPlatformNative3``: array variables such as ``leg.force`` of dimension 6). The SSDs connect
-``leg.force[3]`` and the like, as for FMI 2.0; the master's FMI 3.0 adapter (``cosim.fmi3``) maps them
+``leg.force[3]`` and the like, as for FMI 2.0; the master's FMI 3.0 adapter (``cosim.fmi.fmi3``) maps them
 to array elements. Both are mixed FMI 2.0 / 3.0 systems (the excitation, and in the first the plant, are
 FMI 2.0), and each gives the numbers of its FMI 2.0 native twin system (same C arithmetic) for the
 paper's Fig. 7 sine (both schemes) and Fig. 8 shock.
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.system import SSP_SOURCE, runnable_ssp
+from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
 pytestmark = pytest.mark.fmu
 
@@ -78,7 +78,7 @@ def test_the_master_sees_array_elements_as_fmi2_scalars(build_dir):
         # the adapter's own refusals: an unknown flat value reference, a variable of another type
         from ctypes import c_double
 
-        from cosim.instance import vr_array
+        from cosim.fmi.fmi2 import vr_array
 
         out = (c_double * 1)()
         assert inst.functions["fmi2GetReal"](inst.component, vr_array([10**6]), 1, out) == 3
@@ -139,7 +139,7 @@ def test_boolean_integer_and_string_values_reach_the_fmi3_fmus(build_dir):
 def test_the_parameter_table_of_the_fmi3_system_is_the_fmi2_twins(build_dir):
     """``stewart-cosim params`` lists an FMI 3.0 system under the master's names (``leg.damping[2]``): the
     same parameters, values, units and sources as the FMI 2.0 native system."""
-    from cosim.inspection import parameter_table
+    from stewart_cosim.inspection import parameter_table
 
     tables = {}
     for ssd in ("native.ssd", "fmi3.ssd"):

@@ -38,7 +38,7 @@ def test_a_system_of_every_kind_gives_the_fmi2_co_simulation_numbers(build_dir, 
 
 def test_the_kinds_are_what_the_ssd_says(build_dir):
     import cosim
-    from cosim.system import SSP_SOURCE, runnable_ssp
+    from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
     r = runnable_ssp(SSP_SOURCE / "me_fmi3.ssd", build_dir=build_dir)
     with cosim.Simulation(r.path, ssd_name=r.ssd_name) as sim:

@@ -1,6 +1,6 @@
 """The plant as FMI 2.0 model exchange (StewartPlatformNativeME, ``ssp/me_plant.ssd``).
 
-The master integrates it (cosim.model_exchange) with the co-simulation plant's method (RK4,
+The master integrates it (cosim.fmi.fmi2_me) with the co-simulation plant's method (RK4,
 one substep) and inputs held as that plant holds them (forces constant, the base motion's
 Taylor polynomial from the communication point): it gives the native co-simulation plant's
 numbers to 1e-12 relative. CVODE (rtol 1e-8) agrees to 1e-6 relative, the co-simulation
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.system import SSP_SOURCE, runnable_ssp
+from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
 from test_native_swap import ESTIMATE, FORCE, POSE, SCENARIOS, _worst
 

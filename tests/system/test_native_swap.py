@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.system import SSP_SOURCE, runnable_ssp
+from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
 pytestmark = pytest.mark.fmu
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from cosim.experiments import regress
+from stewart_cosim.experiments import regress
 
 pytestmark = pytest.mark.fmu
 
@@ -45,8 +45,8 @@ def test_band_logic_on_synthetic_signals():
 def test_update_refuses_a_tree_with_uncommitted_changes(default_ssp, tmp_path, monkeypatch, capsys):
     """References must name a commit someone can check out: --update from a changed tree is refused
     (nothing written) unless asked for, and then the README says '+changes'."""
-    from cosim.cli import main
-    from cosim.experiments import reproduce
+    from stewart_cosim.cli import main
+    from stewart_cosim.experiments import reproduce
 
     monkeypatch.setattr(reproduce, "_git_commit", lambda: "abc1234+changes")
     refs = tmp_path / "refs"

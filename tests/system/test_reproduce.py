@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from cosim.cli import main
+from stewart_cosim.cli import main
 
 pytestmark = pytest.mark.fmu
 

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stewart_cosim.build import compile_plant_core
 from stewart_model import BaseMotion, Dynamics, Platform
 from stewart_model.integrate import rk4_step
 from stewart_model.kinematics import inverse_kinematics
@@ -45,10 +46,10 @@ INPUT_ORDER = ([f"leg.force[{i}]" for i in range(1, 7)] + [f"payload.wrench[{i}]
 # ---------------------------------------------------------------------- fixtures
 @pytest.fixture(scope="module")
 def core_path(tmp_path_factory):
-    from cosim.native import CompilerNotFound
+    from cosim.fmi.compile import CompilerNotFound
 
     try:
-        return codegen.compile_plant_core(tmp_path_factory.mktemp("plant_core"))
+        return compile_plant_core(tmp_path_factory.mktemp("plant_core"))
     except CompilerNotFound as e:
         pytest.skip(f"no C compiler to build the generated plant core: {e}")
 

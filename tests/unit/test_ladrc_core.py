@@ -4,7 +4,7 @@ The Python implementation is the reference: ``stewart_ladrc.law`` (``LADRCParams
 ``MimoLADRC``, ``validate_B``) for the numbers, and the adapter ``fmus/controller/LADRC.py``
 (instantiated here as a plain Python object, no FMU build) for what one ``doStep`` does
 and for the exact wording of every refusal. The C is compiled on this machine with
-``cosim.native.compile_shared`` and called through ctypes; its struct is mirrored by
+``cosim.fmi.compile.compile_shared`` and called through ctypes; its struct is mirrored by
 ``Core`` below (checked against ``ladrc_size()``).
 
 Agreement target: 1e-12 of each signal's largest magnitude, per channel, over 2000
@@ -35,7 +35,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim import native
+from cosim.fmi import compile as native
 from stewart_model import Platform
 from stewart_model.params import ParameterError
 from stewart_ladrc.decoupling import decoupling_matrix
@@ -863,8 +863,8 @@ def test_time_format_equals_python(lib, adapter, B_cal, t):
 @pytest.fixture(scope="module")
 def compiled_adapter(adapter, tmp_path_factory):
     """The FMU adapter with the compiled law in its resources, as the build packs it
-    (``cosim.build.compile_ladrc_core``: ladrc_core.c, plant_core.c and the generated dynamics)."""
-    from cosim.build import compile_ladrc_core
+    (``stewart_cosim.build.compile_ladrc_core``: ladrc_core.c, plant_core.c and the generated dynamics)."""
+    from stewart_cosim.build import compile_ladrc_core
 
     try:
         so = compile_ladrc_core(tmp_path_factory.mktemp("ladrc_core_lib"))

@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import fit_sine, h1_estimate, peak, rms, settling_time, whole_periods
+from cosim.analysis.metrics import fit_sine, h1_estimate, peak, rms, settling_time, whole_periods
 
 
 @pytest.mark.parametrize("n_periods", [0.7, 1.0, 3.3], ids=["partial", "one", "several"])

@@ -1,4 +1,4 @@
-"""The passive platform's numbers the report states (``cosim.experiments.passive``), each
+"""The passive platform's numbers the report states (``stewart_cosim.experiments.passive``), each
 against a computation that does not share its shortcut.
 
 - the plateau ``C A B_a`` against the frequency response solved at 1e6 rad/s;
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.experiments.passive import passive_facts, plateau, x_mode
+from stewart_cosim.experiments.passive import passive_facts, plateau, x_mode
 from stewart_model import Dynamics, Platform
 from stewart_model.linearize import base_frequency_response, linearize
 from stewart_model.params import Legs

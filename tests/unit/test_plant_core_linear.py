@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+from stewart_cosim.build import compile_plant_core
 from stewart_model import BaseMotion, Dynamics
 from stewart_model.linearize import N_HOLD_INPUT, DiscreteLinearPlant, equilibrium, linearize
 
@@ -43,10 +44,10 @@ IDS = [f"seed{s}-{'g' if g else 'nog'}" for s, g in CASES]
 
 @pytest.fixture(scope="module")
 def core(tmp_path_factory):
-    from cosim.native import CompilerNotFound
+    from cosim.fmi.compile import CompilerNotFound
 
     try:
-        return PlantCore(codegen.compile_plant_core(tmp_path_factory.mktemp("plant_core")))
+        return PlantCore(compile_plant_core(tmp_path_factory.mktemp("plant_core")))
     except CompilerNotFound as e:
         pytest.skip(f"no C compiler to build the generated plant core: {e}")
 

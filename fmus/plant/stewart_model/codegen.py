@@ -42,10 +42,10 @@ pivoting) it agrees as well as float64 allows (the rhs sums leg forces that larg
 cancel; numpy's own error there reaches 2e-13 of a 3-vector); CasADi's ``solve``
 (QR without pivoting) agreed 2.7 times less well and costs 15 % more operations.
 
-Also here, for the build and the plant FMU: :func:`compile_plant_core` (generate,
-then compile with ``fmus/native/plant_core.c`` on this machine, cached) and
-:class:`PlantCore` (the ctypes binding of the compiled library, which checks that
-it was generated for this package's parameter table).
+Also here, for the plant FMU: :class:`PlantCore` (the ctypes binding of the compiled library, which checks that
+it was generated for this package's parameter table). Compiling the generated C with
+``fmus/native/plant_core.c`` is the application's job (``stewart_cosim.build.compile_plant_core``):
+this package imports nothing of the master or of the application.
 
 Generating needs CasADi (``pip install casadi``), at build time only: this module
 imports it when it generates, so the FMUs, which bundle the package, run without
@@ -80,7 +80,7 @@ from .params import Platform
 
 __all__ = ["N_PARAMS", "GENERATED_NAME", "FUNCTION_NAMES", "LIBRARY_STEM", "STATUS", "GeneratedCode", "PlantCore",
            "PlantCoreError", "param_slices", "param_names", "params_vector", "symbolic_dynamics", "build_functions",
-           "generate", "compile_plant_core", "main"]
+           "generate", "main"]
 
 #: number of scalars in ``params`` (PLATFORM_PARAMETERS flattened row-major)
 N_PARAMS = sum(int(np.prod(p.shape, dtype=int)) for p in PLATFORM_PARAMETERS)
@@ -459,50 +459,6 @@ class PlantCoreError(RuntimeError):
     layout or interface, or it failed; the message says which and what to do."""
 
 
-def compile_plant_core(build_dir, native_dir=None, compiler=None, **generate_options) -> Path:
-    """Generate the C and compile it with ``fmus/native/plant_core.c`` into a shared library.
-
-    Parameters
-    ----------
-    build_dir : path
-        The generated C goes to ``build_dir/generated``, the library to ``build_dir``
-        (``stewart_plant_core-<hash>.so``, cached by :func:`cosim.native.compile_shared`
-        on the sources' contents: an unchanged model costs one generation, ~0.3 s).
-    native_dir : path, optional
-        Folder of ``plant_core.c`` and ``plant_core.h``; default ``fmus/native`` of the
-        project's tree (:data:`cosim.tree.TREE_ROOT`).
-    compiler : cosim.native.Compiler, optional
-        Default: :func:`cosim.native.find_compiler`.
-    **generate_options
-        Passed to :func:`generate` (``solver``, ``cse``).
-
-    Returns
-    -------
-    Path
-        The library.
-
-    Raises
-    ------
-    cosim.native.CompilerNotFound
-        Without a C compiler (the numpy plant works without the library).
-    cosim.native.CompileError
-        If the compiler fails.
-    """
-    from cosim.native import compile_shared, find_compiler
-
-    compiler = compiler or find_compiler()  # fail before generating when there is no compiler
-    if native_dir is None:
-        from cosim.tree import TREE_ROOT
-
-        native_dir = TREE_ROOT / "fmus" / "native"
-    native_dir = Path(native_dir)
-    build_dir = Path(build_dir)
-    gen = generate(build_dir / "generated", **generate_options)
-    libs = [] if sys.platform == "win32" else ["m"]
-    return compile_shared([gen.source, native_dir / "plant_core.c"], build_dir, LIBRARY_STEM,
-                          include_dirs=[gen.source.parent, native_dir], libraries=libs, compiler=compiler)
-
-
 class PlantCore:
     """ctypes binding of the compiled plant core (``fmus/native/plant_core.h``).
 
@@ -513,7 +469,7 @@ class PlantCore:
     Parameters
     ----------
     path : path
-        The shared library (:func:`compile_plant_core`).
+        The shared library (``stewart_cosim.build.compile_plant_core``).
 
     Raises
     ------
@@ -525,7 +481,7 @@ class PlantCore:
     The arrays' dtype is float64, C order; ``step`` advances ``X`` and writes ``y``
     in place::
 
-        core = PlantCore(compile_plant_core("build/native"))
+        core = PlantCore(stewart_cosim.build.compile_plant_core("build/native"))
         X = core.initial_state(np.zeros(6), np.zeros(6))
         y = np.empty(30)
         core.step(X, y, u, params_vector(platform), 5e-4, 1)
@@ -547,7 +503,7 @@ class PlantCore:
         names.restype = ctypes.c_char_p
         if abi() != PLANT_CORE_ABI:
             raise PlantCoreError(f"{self.path} implements plant_core interface {abi()}, this binding is for "
-                                 f"{PLANT_CORE_ABI}; rebuild it (stewart_model.codegen.compile_plant_core)")
+                                 f"{PLANT_CORE_ABI}; rebuild it (stewart-cosim build)")
         got = names().decode()
         if nparams() != N_PARAMS or got != param_names():
             mine = param_names().split(";")

@@ -373,7 +373,7 @@ class Platform:
         it through the springs and dampers only and the transmissibility keeps falling
         above the modes (20 dB per decade above ``k/c``, where the dampers carry it).
         Comparing it with the platform itself shows what the legs' inertia does
-        (``cosim.experiments.passive``).
+        (``stewart_cosim.experiments.passive``).
         """
         z = np.zeros(2)
         legs = replace(self.legs, upper_mass=0.0, lower_mass=0.0, upper_inertia=z, lower_inertia=z)

@@ -1,5 +1,5 @@
 """Build the bouncing-ball test FMU (``bouncing_ball.c`` over the native FMI layer compiled with
-model exchange) as model exchange, co-simulation, or both, with :mod:`cosim.native`."""
+model exchange) as model exchange, co-simulation, or both, with :mod:`cosim.fmi.compile`."""
 from __future__ import annotations
 
 import uuid
@@ -8,9 +8,9 @@ from pathlib import Path
 
 from lxml import etree
 
-from cosim.build import FMI2_BASE, _platform_dir
-from cosim.native import compile_shared, fmi_headers
-from cosim.native_fmus import NATIVE_DIR, vars_header
+from stewart_cosim.build import FMI2_BASE, _platform_dir
+from cosim.fmi.compile import compile_shared, fmi_headers
+from stewart_cosim.native_fmus import NATIVE_DIR, vars_header
 
 HERE = Path(__file__).resolve().parent
 IDENT = "BouncingBall"

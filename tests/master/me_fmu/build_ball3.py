@@ -1,5 +1,5 @@
 """Build the FMI 3.0 model-exchange bouncing ball (``bouncing_ball3.c``, the physics of
-``bouncing_ball.c`` on FMI 3.0's API) with :mod:`cosim.native`; its model description is
+``bouncing_ball.c`` on FMI 3.0's API) with :mod:`cosim.fmi.compile`; its model description is
 written here by hand (``MODEL_DESCRIPTION``)."""
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import hashlib
 import zipfile
 from pathlib import Path
 
-from cosim.native import compile_shared, fmi_headers
+from cosim.fmi.compile import compile_shared, fmi_headers
 
 HERE = Path(__file__).resolve().parent
 IDENT = "BouncingBall3"

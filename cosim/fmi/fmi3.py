@@ -1,0 +1,578 @@
+"""FMI 3.0 co-simulation FMUs in the master, as if they were FMI 2.0 ones.
+
+The master (:mod:`cosim.master.simulation`) knows FMI 2.0: scalar variables with value
+references, and raw ``fmi2SetReal(component, vr, n, values)`` /
+``fmi2DoStep(component, t, h, noSetPrior)`` calls in its stepping loops. An FMI 3.0
+co-simulation FMU is brought to it by two pieces:
+
+- :func:`flat_model_description` turns the FMU's FMI 3.0 model description (read by
+  ``fmpy.read_model_description``) into an FMI 2.0-looking one: every array
+  variable becomes one scalar per element, named as the project's FMI 2.0 FMUs name
+  vector elements, 1-based and row-major (``leg.force`` of dimension 6 becomes
+  ``leg.force[1]`` .. ``leg.force[6]``, a 3 x 3 ``payload.inertia`` becomes
+  ``payload.inertia[1,1]`` .. ``payload.inertia[3,3]``); the value references are
+  flat element indices 0 .. n-1. Types map
+  Float64/Float32 to Real, Int8 .. Int32 and Enumeration to Integer, Boolean and
+  String to themselves; causality, variability, initial, start values (per
+  element), units (the FMU's ``UnitDefinitions`` and declared types) are kept.
+- :class:`FMI3Instance` is an :class:`cosim.fmi.fmi2.FMUInstance` whose
+  ``functions`` dict holds callables with the signatures of FMI 2.0's raw ctypes
+  functions (``fmi2SetReal``, ``fmi2GetReal``, ``fmi2DoStep``, Integer, Boolean,
+  String and the lifecycle calls). They map the flat element indices to (value
+  reference, element) of the FMI 3.0 variables and call fmpy's raw FMI 3.0
+  functions (:class:`fmpy.fmi3.FMU3Slave`): the master's loops run unchanged.
+  ``native_pointers = False`` tells a compiled stepping kernel that these are
+  Python callables, not C function pointers (it must use the Python loop).
+
+FMI 3.0 sets an array whole, so the adapter keeps a shadow copy of what was set (every
+input and parameter element, from the start values on): setting one element sets its
+array with the others unchanged. The instance's ``lifecycle`` and the errors of its
+own calls name the FMI 3.0 functions; the master's stepping loops name the FMI 2.0
+call they made (``fmi2DoStep``), and the FMU's log line the FMI 3.0 one.
+
+Not supported, refused at set-up with a message naming the component and the
+variable: clocks and clocked variables, Binary, Int64/UInt32/UInt64 (they do not fit
+an FMI 2.0 Integer), String arrays, and structural parameters other than those that
+only fix an array's dimension (those keep their start value and are not exposed).
+FMUs that need event mode are run without it (``eventModeUsed = false``); an FMU that
+asks to terminate in ``fmi3DoStep`` ends the run with fmi2Discard and a log line.
+
+An FMI 3.0 model-exchange FMU gets the same view (its ``derivatives`` one flat element
+per continuous state) and runs as :class:`cosim.fmi.fmi3_me.FMI3ModelExchangeInstance`.
+"""
+from __future__ import annotations
+
+import ctypes
+import itertools
+import pathlib
+from ctypes import POINTER, byref, c_bool, c_char_p, c_double, c_int, c_uint
+from typing import Any, Dict, List, Optional, Tuple
+
+import numpy as np
+from attrs import define, evolve, field
+
+from fmpy.model_description import ModelDescription, ModelVariable, Unknown
+
+from cosim.errors import CosimError, FMICallError
+from cosim.fmi.fmi2 import _VALUE_FUNCTIONS, INSTANTIATED, STEP_FAILED, STEPPING, TERMINATED, FMUInstance
+
+__all__ = ["FlatModelDescription", "FMI3Instance", "flat_model_description", "UnsupportedFMI3Error"]
+
+
+
+class UnsupportedFMI3Error(CosimError):
+    """An FMI 3.0 FMU uses a feature the master cannot run (names component and variable)."""
+
+
+# FMI 3.0 type -> (FMI 2.0 type the master sees, numpy dtype of the FMI 3.0 C type, FMI 3.0 function suffix)
+_TYPES = {
+    "Float64": ("Real", np.float64, "Float64"),
+    "Float32": ("Real", np.float32, "Float32"),
+    "Int32": ("Integer", np.int32, "Int32"),
+    "Int16": ("Integer", np.int16, "Int16"),
+    "UInt16": ("Integer", np.uint16, "UInt16"),
+    "Int8": ("Integer", np.int8, "Int8"),
+    "UInt8": ("Integer", np.uint8, "UInt8"),
+    "Enumeration": ("Integer", np.int64, "Int64"),
+    "Boolean": ("Boolean", np.bool_, "Boolean"),
+    "String": ("String", None, "String"),
+}
+#: what the master's FMI 2.0 calls carry: fmi2Real is double, fmi2Integer and fmi2Boolean are int
+_FMI2_DTYPE = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
+_FMI2_CTYPE = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
+#: the FMI 3.0 function behind each FMI 2.0 call the master makes (for the lifecycle record and errors)
+_FMI3_NAMES = {
+    "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+    "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
+    "fmi2Terminate": "fmi3Terminate", "fmi2Reset": "fmi3Reset", "fmi2DoStep": "fmi3DoStep",
+    "fmi2FreeInstance": "fmi3FreeInstance",
+    **{f"fmi2{op}{t2}": f"fmi3{op}{t3}" for op in ("Get", "Set")
+       for t2, t3 in (("Real", "Float64"), ("Integer", "Int32"), ("Boolean", "Boolean"), ("String", "String"))},
+}
+_REFUSED = {
+    "Binary": "Binary variables are not supported",
+    "Clock": "clocks are not supported",
+    "Int64": "Int64 does not fit an FMI 2.0 Integer (32 bits); not supported",
+    "UInt64": "UInt64 does not fit an FMI 2.0 Integer (32 bits); not supported",
+    "UInt32": "UInt32 does not fit an FMI 2.0 Integer (32 bits, signed); not supported",
+}
+
+
+@define(eq=False)
+class _Var3:
+    """One FMI 3.0 variable as the adapter maps it."""
+
+    variable: Any  #: fmpy's ModelVariable (FMI 3.0)
+    fmi3_type: str
+    fmi2_type: str
+    shape: Tuple[int, ...]
+    count: int
+    flat_start: int  #: flat index of its first element
+    offset: int = 0  #: position of its first element in the shadow buffer of its FMI 3.0 type
+
+
+@define(eq=False)
+class FlatModelDescription(ModelDescription):
+    """An FMI 3.0 model description seen as FMI 2.0 (scalar variables ``name[i]``).
+
+    ``fmi3`` is the original description, ``fmi3_variables`` the FMI 3.0 variables
+    in flat order and ``flat`` the (variable index, element) of each flat index.
+    """
+
+    fmi3: Any = None
+    fmi3_variables: List[_Var3] = field(factory=list)
+    flat: List[Tuple[int, int]] = field(factory=list)
+
+
+def _element_names(name: str, shape: Tuple[int, ...]) -> List[str]:
+    if not shape:
+        return [name]
+    return [f"{name}[{','.join(str(i + 1) for i in idx)}]" for idx in itertools.product(*[range(n) for n in shape])]
+
+
+def _start_tokens(v, count: int) -> List[Optional[str]]:
+    if v.start is None:
+        return [None] * count
+    if count == 1 and not v.shape:
+        return [v.start]
+    tokens = str(v.start).split()
+    if len(tokens) == 1:
+        return tokens * count
+    if len(tokens) != count:
+        raise CosimError(f"variable {v.name!r}: {len(tokens)} start values for an array of {count} elements")
+    return tokens
+
+
+def flat_model_description(component: str, md) -> FlatModelDescription:
+    """The FMI 2.0 view of an FMI 3.0 co-simulation model description (see the module docstring).
+
+    Raises
+    ------
+    UnsupportedFMI3Error
+        Naming the component and the variable, for a feature the adapter cannot run.
+    """
+    if md.coSimulation is None and md.modelExchange is None:
+        raise UnsupportedFMI3Error(f"component {component!r}: the FMI {md.fmiVersion} FMU {md.modelName!r} has "
+                                   "neither a co-simulation nor a model-exchange interface (scheduled execution is "
+                                   "not supported); this master runs FMI 3.0 co-simulation and model-exchange FMUs")
+    dimension_vrs = {d.valueReference for v in md.modelVariables for d in v.dimensions if d.valueReference is not None}
+    variables: List[ModelVariable] = []
+    var3s: List[_Var3] = []
+    flat: List[Tuple[int, int]] = []
+    by_vr: Dict[int, int] = {}
+    offsets: Dict[str, int] = {}
+    aliases = []
+    for v in md.modelVariables:
+        if v.causality == "independent":
+            continue
+        if v.alias is not None:
+            aliases.append(v)
+            continue
+        where = f"component {component!r}: variable {v.name!r} (value reference {v.valueReference}, {v.type})"
+        if v.causality == "structuralParameter":
+            if v.valueReference in dimension_vrs and v.variability in ("fixed", "constant"):
+                continue  # fixes an array's dimension at its start value; not exposed
+            raise UnsupportedFMI3Error(
+                f"{where}: structural parameters are supported only as fixed array dimensions (configuration "
+                "mode is not used); this one is not the dimension of an array")
+        if v.type in _REFUSED:
+            raise UnsupportedFMI3Error(f"{where}: {_REFUSED[v.type]} by this master; use an FMU without it or "
+                                       "leave the component out")
+        if v.clocks:
+            raise UnsupportedFMI3Error(f"{where}: clocked variables (clocks=...) are not supported by this master")
+        if v.type not in _TYPES:
+            raise UnsupportedFMI3Error(f"{where}: type {v.type} is not supported by this master")
+        fmi2_type, dtype, _ = _TYPES[v.type]
+        shape = tuple(int(n) for n in (v.shape or ()))
+        if v.dimensions and fmi2_type == "String":
+            raise UnsupportedFMI3Error(f"{where}: String arrays are not supported by this master")
+        count = int(np.prod(shape)) if shape else 1
+        if count == 0:
+            raise UnsupportedFMI3Error(f"{where}: an array of size 0 cannot be connected")
+        try:
+            starts = _start_tokens(v, count)
+        except CosimError as e:
+            raise CosimError(f"component {component!r}: {e}") from None
+        var3 = _Var3(v, v.type, fmi2_type, shape, count, len(flat))
+        if dtype is not None:
+            var3.offset = offsets.get(v.type, 0)
+            offsets[v.type] = var3.offset + count
+        by_vr[v.valueReference] = len(var3s)
+        for e, (name, start) in enumerate(zip(_element_names(v.name, shape), starts)):
+            if fmi2_type == "Boolean" and start is not None:
+                start = "true" if start.lower() in ("true", "1") else "false"
+            description = v.description
+            if shape:
+                description = f"{description or v.name}, element {name[len(v.name) + 1:-1]} of the FMI 3.0 array"
+            variables.append(ModelVariable(
+                name=name, valueReference=len(flat), type=fmi2_type, description=description,
+                causality=v.causality, variability=v.variability, initial=v.initial, declaredType=v.declaredType,
+                quantity=v.quantity, unit=v.unit, displayUnit=v.displayUnit, relativeQuantity=v.relativeQuantity,
+                min=v.min, max=v.max, nominal=v.nominal, unbounded=v.unbounded, start=start,
+                sourceline=v.sourceline))
+            flat.append((len(var3s), e))
+        var3s.append(var3)
+    for a in aliases:  # FMI 2.0 aliases: the same value references under another name
+        i = by_vr.get(a.alias.valueReference)
+        if i is None:
+            continue
+        base = var3s[i]
+        for e, name in enumerate(_element_names(a.name, base.shape)):
+            src = variables[base.flat_start + e]
+            variables.append(evolve(src, name=name, description=a.description or src.description))
+    derivatives = []  # model exchange: one per state element, in the FMU's order
+    for u in md.derivatives:
+        i = by_vr.get(u.variable.valueReference)
+        if i is None:
+            raise UnsupportedFMI3Error(f"component {component!r}: the continuous state derivative "
+                                       f"{u.variable.name!r} is not a variable the master maps")
+        base = var3s[i]
+        derivatives += [Unknown(variable=variables[base.flat_start + e]) for e in range(base.count)]
+    flat_md = FlatModelDescription(
+        fmiVersion="2.0", modelName=md.modelName, instantiationToken=md.instantiationToken,
+        description=md.description, author=md.author, version=md.version, generationTool=md.generationTool,
+        generationDateAndTime=md.generationDateAndTime, variableNamingConvention="structured",
+        logCategories=md.logCategories, defaultExperiment=md.defaultExperiment, coSimulation=md.coSimulation,
+        modelExchange=md.modelExchange, derivatives=derivatives,
+        numberOfEventIndicators=int(md.numberOfEventIndicators or 0),
+        unitDefinitions=md.unitDefinitions, typeDefinitions=md.typeDefinitions, modelVariables=variables,
+        fmi3=md, fmi3_variables=var3s, flat=flat)
+    return flat_md
+
+
+# --------------------------------------------------------------------------- the instance
+def _address(p) -> int:
+    return ctypes.cast(p, ctypes.c_void_p).value or 0
+
+
+class _Plan:
+    """How one (value references, type) request of the master maps to FMI 3.0 calls."""
+
+    __slots__ = ("groups", "direct", "view")
+
+    def __init__(self):
+        #: per FMI 3.0 type: (function, vr3 array, nvr, buffer, its pointer, n values, FMI 3.0 type,
+        #: shadow index of each buffer element, request positions, their buffer positions)
+        self.groups = []
+        self.direct = None  # (function, vr3 array, nvr, n values) when the caller's buffer can go straight through
+        self.view = None  # the caller's buffer as a numpy array
+
+
+class FMI3Instance(FMUInstance):
+    """An FMI 3.0 co-simulation FMU presented as :class:`cosim.fmi.fmi2.FMUInstance`.
+
+    ``model_description`` is the :class:`FlatModelDescription`; ``functions`` holds
+    FMI 2.0-signature callables (see the module docstring). The FMI 3.0 state
+    machine follows from the FMI 2.0 calls the master makes: ``fmi2SetupExperiment``
+    records the start and stop time, ``fmi2EnterInitializationMode`` calls
+    ``fmi3EnterInitializationMode`` with them.
+    """
+
+    #: the entries of ``functions`` are Python callables, not the FMU's C functions
+    native_pointers = False
+    fmi_version = "3.0"
+
+    def __init__(self, name: str, model_description: FlatModelDescription, unzipdir: str, log_capacity: int = 500):
+        super().__init__(name, model_description, unzipdir, log_capacity)
+        self._var3 = model_description.fmi3_variables
+        self._flat = model_description.flat
+        self._plans: Dict[Tuple, _Plan] = {}
+        self._experiment = (0, 0.0, 0.0, 0, 0.0)
+        self._shadow: Dict[str, np.ndarray] = {}
+        self._strings: Dict[int, bytes] = {}
+        self._step_flags = (c_bool(), c_bool(), c_bool(), c_double())
+        self._step_refs = tuple(byref(x) for x in self._step_flags)
+        self._reset_shadow()
+
+    def __repr__(self) -> str:
+        return f"FMI3Instance({self.name!r}, state={self.state!r})"
+
+    # ------------------------------------------------------------------ shadow of set values
+    def _reset_shadow(self) -> None:
+        sizes: Dict[str, int] = {}
+        for v in self._var3:
+            if _TYPES[v.fmi3_type][1] is not None:
+                sizes[v.fmi3_type] = max(sizes.get(v.fmi3_type, 0), v.offset + v.count)
+        self._shadow = {t: np.zeros(n, dtype=_TYPES[t][1]) for t, n in sizes.items()}
+        flat_vars = self.model_description.modelVariables
+        for v in self._var3:
+            if _TYPES[v.fmi3_type][1] is None:
+                continue
+            buf = self._shadow[v.fmi3_type]
+            for e in range(v.count):
+                s = flat_vars[v.flat_start + e].start
+                if s is None:
+                    continue
+                if v.fmi2_type == "Boolean":
+                    buf[v.offset + e] = s == "true"
+                else:
+                    buf[v.offset + e] = float(s) if v.fmi2_type == "Real" else int(s)
+
+    # ------------------------------------------------------------------ logging
+    def _log_message(self, env, status, category, message) -> None:
+        self._on_log(None, status, category, message)
+
+    def _refuse_request(self, function: str, text: str) -> int:
+        self._on_log(None, 3, b"cosim", f"{function} (FMI 3.0 adapter): {text}".encode())
+        return 3
+
+    # ------------------------------------------------------------------ lifecycle
+    def instantiate(self) -> None:
+        """Load the library and call ``fmi3InstantiateCoSimulation`` (logging on, no event mode)."""
+        from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
+
+        md = self.model_description
+        try:
+            self._fmu = FMU3Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=self.name)
+        except Exception as e:
+            raise CosimError(f"component {self.name!r}: cannot load the FMI 3.0 FMU's shared library: {e}") from e
+        self.fmi3 = self._fmu._functions
+        self._log_callback = fmi3LogMessageCallback(self._log_message)
+        self._intermediate = fmi3IntermediateUpdateCallback()
+        resources = str(pathlib.Path(self.unzipdir, "resources")) + "/"
+        handle = self.fmi3["fmi3InstantiateCoSimulation"](
+            self.name.encode("utf-8"), md.guid.encode("utf-8"), resources.encode("utf-8"), False, True,
+            False, False, None, 0, None, self._log_callback, self._intermediate)
+        if not handle:
+            self._fmu.freeLibrary()
+            self._fmu = None
+            raise FMICallError(self.name, "fmi3InstantiateCoSimulation", 3, None, self.log_lines())
+        self.component = ctypes.c_void_p(handle)
+        self._fmu.component = handle
+        self.functions = self._fmi2_functions()
+        self.lifecycle.append("fmi3InstantiateCoSimulation")
+        self.state = INSTANTIATED
+
+    #: the FMI 3.0 function behind each FMI 2.0-shaped entry of ``functions`` (for messages)
+    FMI3_NAMES = {"fmi2SetupExperiment": "fmi3EnterInitializationMode",
+                  "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
+                  "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2Terminate": "fmi3Terminate",
+                  "fmi2Reset": "fmi3Reset", "fmi2FreeInstance": "fmi3FreeInstance", "fmi2DoStep": "fmi3DoStep",
+                  "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
+                  "fmi2SetInteger": "fmi3SetInt32", "fmi2GetBoolean": "fmi3GetBoolean",
+                  "fmi2SetBoolean": "fmi3SetBoolean", "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString"}
+
+    def fmi_name(self, function: str) -> str:
+        return self.FMI3_NAMES.get(function, function)
+
+    def asks_to_terminate(self) -> bool:
+        """``terminateSimulation`` of the last ``fmi3DoStep`` (which the adapter reported as a discard)."""
+        return bool(self._step_flags[1].value)
+
+    def _fmi2_functions(self) -> Dict[str, Any]:
+        f3, inst = self.fmi3, self.component
+        flags, refs = self._step_flags, self._step_refs
+
+        def setup_experiment(_c, tol_defined, tol, start, stop_defined, stop):
+            self._experiment = (tol_defined, tol, start, stop_defined, stop)
+            return 0
+
+        def enter_initialization_mode(_c):
+            return f3["fmi3EnterInitializationMode"](inst, *self._experiment)
+
+        def do_step(_c, t, h, no_set_prior):
+            s = f3["fmi3DoStep"](inst, t, h, bool(no_set_prior), *refs)
+            if s <= 1 and flags[1].value:
+                self._on_log(None, 2, b"cosim", f"fmi3DoStep from t = {t!r} s: the FMU asked to terminate the "
+                                                "simulation (terminateSimulation = true)".encode())
+                return 2
+            return s
+
+        def reset(_c):
+            s = f3["fmi3Reset"](inst)
+            if s <= 1:
+                self._reset_shadow()
+                self._strings.clear()
+            return s
+
+        def free_instance(_c):
+            f3["fmi3FreeInstance"](inst)
+
+        functions = {
+            "fmi2SetupExperiment": setup_experiment,
+            "fmi2EnterInitializationMode": enter_initialization_mode,
+            "fmi2ExitInitializationMode": lambda _c: f3["fmi3ExitInitializationMode"](inst),
+            "fmi2Terminate": lambda _c: f3["fmi3Terminate"](inst),
+            "fmi2Reset": reset,
+            "fmi2FreeInstance": free_instance,
+            "fmi2DoStep": do_step,
+        }
+        for t in ("Real", "Integer", "Boolean"):
+            functions[f"fmi2Get{t}"] = self._getter(t)
+            functions[f"fmi2Set{t}"] = self._setter(t)
+        functions["fmi2GetString"] = self._string_access("Get")
+        functions["fmi2SetString"] = self._string_access("Set")
+        return functions
+
+    # ------------------------------------------------------------------ value access
+    def _plan(self, op: str, t: str, vr, n: int, values) -> Any:
+        """The plan for a request, built once per (value references, buffer); an int status on a bad request."""
+        refs = tuple(vr[:n])
+        key = (op, t, refs, _address(values))
+        plan = self._plans.get(key)
+        if plan is not None:
+            return plan
+        if len(self._plans) > 256:  # one-off requests (set_value, get_value) with buffers of their own
+            self._plans.clear()
+        fn = f"fmi2{op}{t}"
+        touched: Dict[int, None] = {}
+        for r in refs:
+            if r >= len(self._flat):
+                return self._refuse_request(fn, f"unknown value reference {r} (this FMU has 0 .. "
+                                                f"{len(self._flat) - 1})")
+            i, _ = self._flat[r]
+            if self._var3[i].fmi2_type != t:
+                v = self.model_description.modelVariables[r]
+                return self._refuse_request(fn, f"value reference {r} is {v.name}, a {v.type}, not a {t}")
+            touched[i] = None
+        plan = _Plan()
+        plan.view = np.ctypeslib.as_array((_FMI2_CTYPE[t] * max(n, 1)).from_address(_address(values)))[:n] \
+            if n else np.zeros(0, dtype=_FMI2_DTYPE[t])
+        by_type: Dict[str, List[int]] = {}
+        for i in touched:
+            by_type.setdefault(self._var3[i].fmi3_type, []).append(i)
+        whole = [self._var3[i] for i in touched]
+        expected = [v.flat_start + e for v in whole for e in range(v.count)]
+        if (len(by_type) == 1 and list(refs) == expected
+                and np.dtype(_TYPES[whole[0].fmi3_type][1]) == np.dtype(_FMI2_DTYPE[t])):
+            vr3 = (c_uint * len(whole))(*[v.variable.valueReference for v in whole])
+            plan.direct = (self.fmi3[f"fmi3{op}{_TYPES[whole[0].fmi3_type][2]}"], vr3, len(whole), n)
+        for t3, idx in by_type.items():
+            vs = [self._var3[i] for i in idx]
+            if op == "Set":  # whole arrays, in the order of the shadow buffer
+                vs.sort(key=lambda v: v.offset)
+            vr3 = (c_uint * len(vs))(*[v.variable.valueReference for v in vs])
+            shadow_idx = np.array([v.offset + e for v in vs for e in range(v.count)], dtype=np.intp)
+            buf = np.zeros(len(shadow_idx), dtype=_TYPES[t3][1])
+            pos = {}
+            for k, (v, e) in enumerate((v, e) for v in vs for e in range(v.count)):
+                pos[v.flat_start + e] = k
+            req_k = [k for k, r in enumerate(refs) if self._var3[self._flat[r][0]].fmi3_type == t3]
+            in_buf = np.array([pos[refs[k]] for k in req_k], dtype=np.intp)
+            ptr = buf.ctypes.data_as(POINTER(np.ctypeslib.as_ctypes_type(buf.dtype)))
+            plan.groups.append((self.fmi3[f"fmi3{op}{_TYPES[t3][2]}"], vr3, len(vs), buf, ptr, len(buf), t3,
+                                shadow_idx, np.array(req_k, dtype=np.intp), in_buf))
+        self._plans[key] = plan
+        return plan
+
+    def _lookup(self, fast: Dict, op: str, t: str, vr, n: int, values) -> Any:
+        """The plan for a call, by the identity of its arrays (which the master allocates once and which the
+        entry keeps alive, so that no other object can take their identity), else by their content."""
+        entry = fast.get((id(vr), n, id(values)))
+        if entry is not None:
+            return entry[0]
+        plan = self._plan(op, t, vr, n, values)
+        if not isinstance(plan, int):
+            if len(fast) > 256:  # one-off requests (set_value, get_value) with arrays of their own
+                fast.clear()
+            fast[(id(vr), n, id(values))] = (plan, vr, values)
+        return plan
+
+    def _getter(self, t: str):
+        inst = self.component
+        fast: Dict = {}
+
+        def get(_c, vr, n, values):
+            plan = self._lookup(fast, "Get", t, vr, n, values)
+            if isinstance(plan, int):
+                return plan
+            if plan.direct is not None:
+                f, vr3, nvr, nv = plan.direct
+                return f(inst, vr3, nvr, values, nv)
+            worst = 0
+            for f, vr3, nvr, buf, ptr, nv, _t3, _sidx, req_k, in_buf in plan.groups:
+                s = f(inst, vr3, nvr, ptr, nv)
+                if s > 1:
+                    return s
+                worst = max(worst, s)
+                plan.view[req_k] = buf[in_buf]
+            return worst
+
+        return get
+
+    def _setter(self, t: str):
+        inst = self.component
+        fast: Dict = {}
+
+        def set_(_c, vr, n, values):
+            plan = self._lookup(fast, "Set", t, vr, n, values)
+            if isinstance(plan, int):
+                return plan
+            if plan.direct is not None:  # whole arrays in order: the caller's buffer goes to the FMU as it is
+                f, vr3, nvr, nv = plan.direct
+                s = f(inst, vr3, nvr, values, nv)
+                if s <= 1:
+                    _f, _v, _n, _b, _p, _nv, t3, sidx, req_k, in_buf = plan.groups[0]
+                    self._shadow[t3][sidx[in_buf]] = plan.view[req_k]
+                return s
+            worst = 0
+            for f, vr3, nvr, buf, ptr, nv, t3, sidx, req_k, in_buf in plan.groups:
+                shadow = self._shadow[t3]
+                before = shadow[sidx]
+                x = plan.view[req_k]
+                shadow[sidx[in_buf]] = (x != 0) if t == "Boolean" else x
+                np.take(shadow, sidx, out=buf)
+                s = f(inst, vr3, nvr, ptr, nv)
+                if s > 1:
+                    shadow[sidx] = before
+                    return s
+                worst = max(worst, s)
+            return worst
+
+        return set_
+
+    def _string_access(self, op: str):
+        inst = self.component
+        fn = f"fmi2{op}String"
+
+        def access(_c, vr, n, values):
+            refs = list(vr[:n])
+            for r in refs:
+                if r >= len(self._flat) or self._var3[self._flat[r][0]].fmi2_type != "String":
+                    return self._refuse_request(fn, f"value reference {r} is not a String of this FMU")
+            vr3 = (c_uint * n)(*[self._var3[self._flat[r][0]].variable.valueReference for r in refs])
+            return self.fmi3[f"fmi3{op}String"](inst, vr3, n, ctypes.cast(values, POINTER(c_char_p)), n)
+
+        return access
+
+    # ------------------------------------------------------------------ calls, under their FMI 3.0 names
+    def call(self, function: str, *args, time: Optional[float] = None, step_index: Optional[int] = None) -> int:
+        """As :meth:`FMUInstance.call`; the lifecycle and errors name the FMI 3.0 function that was called."""
+        status = self.functions[function](self.component, *args)
+        name = _FMI3_NAMES.get(function, function)
+        if function not in _VALUE_FUNCTIONS and function != "fmi2SetupExperiment":  # that one calls nothing
+            self.lifecycle.append(name)
+        if status > 1:
+            self.fail(name, status, time, step_index)
+        return status
+
+    def terminate(self, time: Optional[float] = None) -> None:
+        """``fmi3Terminate`` if the FMI state allows it (step mode, also after a discarded step)."""
+        if self.state in (STEPPING, STEP_FAILED):
+            status = self.functions["fmi2Terminate"](self.component)
+            self.lifecycle.append("fmi3Terminate")
+            if status > 1:
+                self.mark_failed(status)
+                self._logger.error("fmi3Terminate of %s returned status %s", self.name, status)
+            else:
+                self.state = TERMINATED
+
+    # ------------------------------------------------------------------ end
+    def free(self) -> None:
+        """``fmi3FreeInstance`` and unload the library (safe to call twice)."""
+        if self._fmu is None or self.state == "freed":
+            return
+        try:
+            if self.component:
+                self.fmi3["fmi3FreeInstance"](self.component)
+                self.lifecycle.append("fmi3FreeInstance")
+        finally:
+            self.state = "freed"
+            self.component = None
+            self._plans.clear()
+            try:
+                self._fmu.freeLibrary()
+            except Exception as e:  # pragma: no cover
+                self._logger.warning("freeing the library of %s failed: %s", self.name, e)
+            self._fmu = None
