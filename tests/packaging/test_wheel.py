@@ -6,7 +6,7 @@ wheel from that sdist (so the sdist round trip is checked too); a fresh virtual
 environment outside the clone gets the wheel and its dependencies with pip. Then
 the same commands run twice, each in an empty folder: with the fresh
 environment's ``stewart-cosim`` (the wheel: :data:`stewart_cosim.tree.TREE_ROOT` is the
-installed ``cosim/_tree``) and with this environment's (the editable install:
+installed ``stewart_cosim/_tree``) and with this environment's (the editable install:
 the repository root)::
 
     stewart-cosim --version
@@ -47,7 +47,7 @@ import cosim
 pytestmark = [pytest.mark.packaging, pytest.mark.fmu]
 
 REPO = Path(__file__).resolve().parents[2]
-#: the folders the wheel carries as cosim/_tree (setup.py's TREE)
+#: the folders the wheel carries as stewart_cosim/_tree (setup.py's TREE)
 TREE = ("fmus", "ssp", "tests/data/reference")
 #: the commands run on both sides, in this order (name -> arguments)
 COMMANDS: Dict[str, List[str]] = {
@@ -127,7 +127,7 @@ def dists(tmp_path_factory) -> Dists:
 class Venv:
     root: Path
     bin: Path
-    package: Path  #: the installed cosim package folder
+    package: Path  #: the installed stewart_cosim package folder (the application, with the tree)
     tree_root: Path  #: stewart_cosim.tree.TREE_ROOT there
     from_clone: bool
 
@@ -142,7 +142,8 @@ def venv(dists, tmp_path_factory) -> Venv:
     _check([str(bin_dir / "python"), "-m", "pip", "install", "--disable-pip-version-check", "--quiet",
             str(dists.wheel)], cwd=root.parent, env=_env(bin_dir))
     probe = _check([str(bin_dir / "python"), "-c",
-                    "import json, cosim, stewart_cosim.tree as t; print(json.dumps([cosim.__file__, str(t.TREE_ROOT), "
+                    "import json, stewart_cosim, stewart_cosim.tree as t; print(json.dumps([stewart_cosim.__file__, "
+                    "str(t.TREE_ROOT), "
                     "t.FROM_CLONE]))"], cwd=root.parent, env=_env(bin_dir))
     init, tree_root, from_clone = json.loads(probe.stdout)
     return Venv(root, bin_dir, Path(init).parent, Path(tree_root), from_clone)
@@ -170,7 +171,7 @@ def _run_all(exe: Path, cwd: Path, env: Dict[str, str]) -> Side:
 def sides(venv, tmp_path_factory):
     """The commands run by the wheel (``"wheel"``) and by the editable install (``"editable"``), each in
     an empty folder; and the installed package's files before and after."""
-    installed = [venv.package] + [venv.package.parent / n for n in ("stewart_model", "stewart_ladrc",
+    installed = [venv.package] + [venv.package.parent / n for n in ("cosim", "stewart_model", "stewart_ladrc",
                                                                      "stewart_excitation")]
     before = _snapshot(installed)
     editable = shutil.which("stewart-cosim", path=os.path.dirname(sys.executable))
@@ -193,12 +194,15 @@ def _ok(side: Side, name: str) -> subprocess.CompletedProcess:
 def test_wheel_is_pure_python_and_carries_the_tree(dists):
     assert dists.wheel.name == f"stewart_cosim-{cosim.__version__}-py3-none-any.whl"
     names = set(zipfile.ZipFile(dists.wheel).namelist())
-    for required in ("cosim/tree.py", "cosim/_tree/fmus/plant/StewartPlatform.py", "cosim/_tree/fmus/INTERFACE.md",
-                     "cosim/_tree/ssp/SystemStructure.ssd", "cosim/_tree/tests/data/reference/sine.csv",
-                     "stewart_model/data/calibrated.json", "cosim/kernel/__init__.py",
-                     "cosim/kernel/stepping_kernel.c"):
+    for required in ("stewart_cosim/tree.py", "stewart_cosim/_tree/fmus/plant/StewartPlatform.py",
+                     "stewart_cosim/_tree/fmus/INTERFACE.md", "stewart_cosim/_tree/ssp/SystemStructure.ssd",
+                     "stewart_cosim/_tree/tests/data/reference/sine.csv", "stewart_model/data/calibrated.json",
+                     "cosim/master/kernel/__init__.py", "cosim/master/kernel/stepping_kernel.c",
+                     "cosim/fmi/proxy_src/proxy_shim.c", "cosim/fmi/proxy_src/proxy_server.c",
+                     "cosim/fmi/proxy_src/proxy_protocol.h", "cosim/ssp/__init__.py"):
         assert required in names
-    tree = sorted(n[len("cosim/_tree/"):] for n in names if n.startswith("cosim/_tree/"))
+    assert not [n for n in names if n.startswith("cosim/_tree/")]  # the tree is the application's
+    tree = sorted(n[len("stewart_cosim/_tree/"):] for n in names if n.startswith("stewart_cosim/_tree/"))
     assert tree == _tree_files(dists.source)  # all of fmus/ (C sources too), ssp/, tests/data/reference/
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
     assert not [n for n in names if n.endswith((".so", ".pyd", ".dylib"))]
@@ -208,8 +212,8 @@ def test_sdist_carries_the_tree_and_no_other_tests(dists):
     top = f"stewart_cosim-{cosim.__version__}/"
     with tarfile.open(dists.sdist) as tar:
         names = {m.name[len(top):] for m in tar.getmembers() if m.isfile() and m.name.startswith(top)}
-    assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "cosim/tree.py",
-            "cosim/kernel/stepping_kernel.c"} <= names
+    assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "stewart_cosim/tree.py",
+            "cosim/master/kernel/stepping_kernel.c", "cosim/fmi/proxy_src/proxy_shim.c"} <= names
     assert set(_tree_files(dists.source)) <= names
     assert not [n for n in names if n.startswith("tests/") and not n.startswith("tests/data/reference")]
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
