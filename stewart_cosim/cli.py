@@ -421,6 +421,12 @@ def _add_run(sub) -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=_positive_float, metavar="TOL",
                    help="tolerance passed to every co-simulation FMU's fmi2SetupExperiment (default: each FMU's "
                         "own DefaultExperiment tolerance, as fmpy passes it)")
+    p.add_argument("--loops", choices=("iterate", "delay"), default="iterate",
+                   help="algebraic loops (rings of connections through outputs with direct feedthrough): solve "
+                        "each at every communication point by iteration (default), or leave them broken by the "
+                        "stepping order, each value one step late (cosim/master/loops.py)")
+    p.add_argument("--loop-tolerance", type=_positive_float, default=1e-10, metavar="RTOL",
+                   help="relative tolerance of an algebraic loop's residual (default: %(default)g)")
     p.add_argument("--strict", action="store_true",
                    help="refuse unconnected inputs that have no value set and SSD parameter names that match "
                         "no variable (default: report them and go on; the default system leaves "
@@ -480,7 +486,8 @@ def _cmd_run(args) -> int:
                      stop_time=args.stop_time, parameter_set=args.parameter_set or None,
                      start_values=start_values, output=outputs, recorders=recorders, record=False,
                      strict=args.strict, out_of_process=args.out_of_process or None,
-                     model_exchange=_model_exchange_option(args.model_exchange), tolerance=args.tolerance)
+                     model_exchange=_model_exchange_option(args.model_exchange), tolerance=args.tolerance,
+                     algebraic_loops=args.loops, loop_tolerance=args.loop_tolerance)
     stop = args.stop_time if args.stop_time is not None else (sim.stop_time if sim.stop_time is not None else 1.0)
     try:
         sim._check_on_grid(stop, "the stop time")
@@ -497,6 +504,9 @@ def _cmd_run(args) -> int:
     if args.parameter_set or start_values:
         _say("parameters  " + ", ".join([f"set {s}" for s in args.parameter_set]
                                         + [f"{k}={v}" for k, v in start_values.items()]))
+    for loop in sim.loops:
+        _say(f"loop        {loop}: " + ("solved by iteration at every communication point" if args.loops == "iterate"
+                                        else "broken by a one-step delay (--loops delay)"))
     _print_warnings(sim.warnings, args.verbose)
 
     t_init = t_steps = 0.0
@@ -526,6 +536,10 @@ def _cmd_run(args) -> int:
         _say(f"stopped     {sim.terminated_by}: the run ends there, every row up to it kept")
     _say(f"done        {n} steps to t = {sim.time:g} s in {t_steps:.2f} s wall "
          f"({1e6 * t_steps / max(n, 1):.0f} us/step; initialization {t_init:.2f} s)")
+    for loop, st in zip(sim.loops, sim.loop_statistics):
+        _say(f"loop        {', '.join(loop.components)}: {st.points} points, {st.iterations} iterations "
+             f"(at most {st.max_iterations} at one), {st.evaluations} evaluations, Newton at {st.newton_points}; "
+             f"largest residual {st.max_residual:.3g}")
     _print_final_values(summary)
     _report_files(recorders)
     if args.plot:

@@ -159,10 +159,14 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
         report.checked.append(f"connections: {len(sim.links)} checked (causality, type, unit, one source per "
                               "input); parameter bindings resolved against the model descriptions")
         report.notes += sim.warnings
+        report.checked.append(f"algebraic loops: {len(sim.loops)} found from the FMUs' output dependencies"
+                              + "".join(f"; {loop}" for loop in sim.loops))
         if initialize:
             sim.initialize()
             report.checked.append("initialization: every FMU instantiated and initialized with its parameters "
-                                  "(no step taken)")
+                                  "(no step taken)"
+                                  + (f"; {len(sim.loops)} algebraic loop(s) solved in initialization mode"
+                                     if sim.loops else ""))
     except ConnectionCheckError as e:
         report.problems += e.problems
     except CosimError as e:  # SSPError, ParameterBindingError, FMICallError (initialization), ...

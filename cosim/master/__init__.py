@@ -7,6 +7,8 @@
   Python loops (Gauss-Seidel, Jacobi) and the compiled kernel;
 - :mod:`cosim.master.coupling` - connections resolved to endpoints, unit conversion,
   the data-flow and stepping orders;
+- :mod:`cosim.master.loops` - algebraic loops: found from the FMUs' output
+  dependencies, solved by iteration at every communication point;
 - :mod:`cosim.master.parameters` - start values and parameters: where each value
   comes from, converted to the variable's unit;
 - :mod:`cosim.master.recording` - observers: in-memory, CSV and HDF5 recorders;

@@ -19,7 +19,9 @@ Lifecycle (:class:`Simulation`), in the manner of libcosim's
    initialization mode); ``fmi2ExitInitializationMode``; the values at t_0 go to
    the observers.
 3. **Stepping** (:meth:`Simulation.advance`, :meth:`Simulation.step_until`): the
-   fixed-step loop, Gauss-Seidel or Jacobi.
+   fixed-step loop, Gauss-Seidel or Jacobi (:mod:`cosim.master.stepping`; the bus and the
+   ports it runs over are :mod:`cosim.master.wiring`'s). Algebraic loops
+   (:mod:`cosim.master.loops`) are solved by iteration after every step.
 4. **End** (:meth:`Simulation.close`): ``fmi2Terminate`` and ``fmi2FreeInstance``
    for every instance; on an error only the calls the FMI 2.0 standard allows
    (after fmi2Discard terminate, after fmi2Error or fmi2Fatal only free).
@@ -112,6 +114,8 @@ from cosim.fmi.fmi2 import FATAL, STEPPING, FMUInstance, install_log_dispatcher
 from cosim.fmi.fmi2_me import component_settings
 from cosim.master.parameters import (assignments_from_mapping, assignments_from_sets, convert_value, resolve_values,
                                      start_value_problems)
+from cosim.master.loops import (DEFAULT_LOOP_TOLERANCE, LOOP_MODES, AlgebraicLoopError, LoopSolver, LoopStatistics,
+                                find_loops)
 from cosim.master.recording import BusLayout, MemoryRecorder, Observer
 from cosim.master.stepping import Stepping
 from cosim.master.wiring import Wiring, _Failed
@@ -240,6 +244,15 @@ class Simulation(Wiring, Stepping):
         else none. The step size, if not given, is the SSD's (annotations), else the
         smallest ``DefaultExperiment`` step of the co-simulation FMUs, else
         :data:`DEFAULT_STEP_SIZE` (:attr:`step_size_source` says which).
+    algebraic_loops : {"iterate", "delay"}, optional
+        What to do with the system's algebraic loops (rings of connections through outputs
+        with direct feedthrough, :mod:`cosim.master.loops`): ``"iterate"`` (default)
+        solves each at every communication point, and in initialization mode, by
+        fixed-point iteration with a Newton fallback; ``"delay"`` leaves them broken by
+        the stepping order (each value one step late), as the master did before 0.3.
+        The compiled kernel does not iterate: a system with a loop to iterate steps in Python.
+    loop_tolerance : float, optional
+        Relative tolerance of a loop's residual (default 1e-10).
 
     Attributes
     ----------
@@ -258,6 +271,14 @@ class Simulation(Wiring, Stepping):
         Unconnected inputs without a set value, ignored SSD binding names.
     model_exchange : dict
         ``{component: ModelExchangeSettings}`` of the components the master integrates.
+    loops : list of AlgebraicLoop
+        The algebraic loops between steps found (whatever ``algebraic_loops`` says).
+    initial_loops : list of AlgebraicLoop
+        Those of initialization mode (from the FMUs' ``InitialUnknowns``), solved after the
+        initial exchange.
+    loop_statistics : list of LoopStatistics
+        Per loop solved by iteration: points, iterations, evaluations, Newton fallbacks,
+        the largest accepted residual (reset by :meth:`reset`).
 
     Examples
     --------
@@ -276,7 +297,8 @@ class Simulation(Wiring, Stepping):
                  record: bool = True, decimation: int = 1, strict: bool = False,
                  ssd_name: Optional[str] = None, progress: bool = False, log_capacity: int = 500,
                  kernel: Optional[bool] = None, out_of_process=None,
-                 model_exchange: Optional[Mapping[str, Any]] = None, tolerance: Optional[float] = None):
+                 model_exchange: Optional[Mapping[str, Any]] = None, tolerance: Optional[float] = None,
+                 algebraic_loops: str = "iterate", loop_tolerance: float = DEFAULT_LOOP_TOLERANCE):
         self._model_exchange_option = dict(model_exchange or {})
         self.package = SSPPackage(ssp)
         self.structure: SystemStructure = read_ssd(self.package, ssd_name)
@@ -285,6 +307,13 @@ class Simulation(Wiring, Stepping):
         if tolerance is not None and not (tolerance > 0 and math.isfinite(tolerance)):
             raise ValueError(f"tolerance must be a positive number, not {tolerance!r}")
         self._tolerance_option = None if tolerance is None else float(tolerance)
+        if algebraic_loops not in LOOP_MODES:
+            raise ValueError(f"algebraic_loops must be one of {LOOP_MODES}, not {algebraic_loops!r}")
+        if not (loop_tolerance > 0 and math.isfinite(loop_tolerance)):
+            raise ValueError(f"loop_tolerance must be a positive number, not {loop_tolerance!r}")
+        self.algebraic_loops_mode, self.loop_tolerance = algebraic_loops, float(loop_tolerance)
+        self._loop_solvers: List[LoopSolver] = []
+        self._init_loop_solvers: List[LoopSolver] = []
         if step_size is not None:
             self.step_size, self.step_size_source = float(step_size), "as given"
         elif settings.step_size is not None:
@@ -451,6 +480,8 @@ class Simulation(Wiring, Stepping):
         else:
             self.order = stepping_order(self.component_names, self.links)
         self.init_order = dataflow_order(self.component_names, self.links)
+        self.loops = find_loops(self.order, self.model_descriptions, self.links)
+        self.initial_loops = find_loops(self.init_order, self.model_descriptions, self.links, initial=True)
 
     def _setup_out_of_process(self, spec, what: str) -> None:
         """Folders that load the named components through the proxy (:mod:`cosim.fmi.proxy`)."""
@@ -563,6 +594,7 @@ class Simulation(Wiring, Stepping):
                 for inst in self._instances:
                     inst.instantiate()
                 self._build_ports()
+                self._build_loop_solvers()
                 self._plan, self._kernel_decided = None, False
                 for o in self._observers:
                     o.attach(self._layout)
@@ -574,16 +606,22 @@ class Simulation(Wiring, Stepping):
             for inst in self._instances:
                 inst.enter_initialization_mode(t0)
             self._initial_exchange()
+            for s in self._init_loop_solvers:
+                s.stats = LoopStatistics()
+                s.solve(0)
             for inst in self._instances:
                 inst.exit_initialization_mode(t0)
             for p in self._init_ports:
                 self._fetch(p, 0)
+            for s in self._loop_solvers:  # t_0 in step mode: the values the first step starts from agree
+                s.stats = LoopStatistics()
+                s.solve(0)
         except _Failed as f:
             inst = self._instances[f.index]
             inst.mark_failed(f.status)
             self._raise_failure(FMICallError(inst.name, inst.fmi_name(f.function), f.status, t0, inst.log_lines(),
                                              step_index=0))
-        except FMICallError as e:
+        except (FMICallError, AlgebraicLoopError) as e:
             self._raise_failure(e)
         except BaseException:
             self._abort()
@@ -678,6 +716,8 @@ class Simulation(Wiring, Stepping):
             self._raise_failure(FMICallError(inst.name, inst.fmi_name(f.function), f.status, self.time_of(f.k),
                                              inst.log_lines(),
                                              step_index=f.k))
+        except AlgebraicLoopError as e:
+            self._raise_failure(e)
         except BaseException:
             self._abort()
             raise
@@ -842,6 +882,42 @@ class Simulation(Wiring, Stepping):
             self._initialize(reuse=False)
         else:
             self._initialize(reuse=True)
+
+    @property
+    def loop_statistics(self) -> List[LoopStatistics]:
+        """Per loop solved by iteration (in the order of :attr:`loops`), how it was solved so far."""
+        return [s.stats for s in self._loop_solvers]
+
+    @property
+    def initial_loop_statistics(self) -> List[LoopStatistics]:
+        """Per loop of initialization mode solved by iteration (in the order of :attr:`initial_loops`)."""
+        return [s.stats for s in self._init_loop_solvers]
+
+    def _build_loop_solvers(self) -> None:
+        self._loop_solvers, self._init_loop_solvers = [], []
+        if self.algebraic_loops_mode != "iterate":
+            for loop in self.loops + self.initial_loops:
+                _log.info("%s: broken by a one-step delay", loop)
+            return
+        self._loop_solvers = [self._loop_solver(loop) for loop in self.loops]
+        self._init_loop_solvers = [self._loop_solver(loop) for loop in self.initial_loops]
+        for loop in self.loops + self.initial_loops:
+            _log.info("%s: solved by iteration", loop)
+
+    def _loop_solver(self, loop) -> LoopSolver:
+        layout = self._layout
+        ports = [self._ports[c] for c in loop.components]
+        members = set(loop.connections)
+        inside = [l for l in self.links if f"{l.source} -> {l.target}" in members]
+        slots = np.array(sorted({layout.index(str(l.source)) for l in inside}), dtype=np.intp)
+
+        def evaluate(k: int) -> None:
+            for p in ports:
+                self._push(p, k)
+                self._fetch(p, k)
+
+        return LoopSolver(loop, self._bus, slots, evaluate, self.time_of, rtol=self.loop_tolerance,
+                          newton=all(l.type == "Real" for l in inside))
 
     def _raise_failure(self, error: FMICallError):
         self._abort()

@@ -28,6 +28,7 @@ class Stepping:
     # ------------------------------------------------------------------ stepping
     def _loop_gauss_seidel(self, k0: int, k1: int) -> None:
         bus, ports, hooks = self._bus, self._step_ports, self._step_hooks
+        solvers = self._loop_solvers
         take, mul, add = bus.take, np.multiply, np.add
         a, b, den, h = self._a, self._b, self._den, self.step_size
         entries = [(p, p.real_in_src, p.real_in_buf, p.set_args, p.transform, p.disc_in,
@@ -56,13 +57,17 @@ class Stepping:
                         raise _Failed(p.index, "fmi2GetReal", s, k + 1)
                 if disc_out is not None:
                     self._fetch_discrete(p, k + 1)
-            self._k = k1_ = k + 1
+            k1_ = k + 1
+            for solver in solvers:
+                solver.solve(k1_)
+            self._k = k1_
             t1 = (a + k1_ * b) / den
             for hook in hooks:
                 hook(k1_, t1, bus)
 
     def _loop_jacobi(self, k0: int, k1: int) -> None:
         bus, ports, hooks = self._bus, self._step_ports, self._step_hooks
+        solvers = self._loop_solvers
         take, mul, add = bus.take, np.multiply, np.add
         a, b, den, h = self._a, self._b, self._den, self.step_size
         inputs = [(p, p.real_in_src, p.real_in_buf, p.set_args, p.transform, p.disc_in,
@@ -94,7 +99,10 @@ class Stepping:
                         raise _Failed(p.index, "fmi2GetReal", s, k + 1)
                 if disc_out is not None:
                     self._fetch_discrete(p, k + 1)
-            self._k = k1_ = k + 1
+            k1_ = k + 1
+            for solver in solvers:
+                solver.solve(k1_)
+            self._k = k1_
             t1 = (a + k1_ * b) / den
             for hook in hooks:
                 hook(k1_, t1, bus)
@@ -112,6 +120,9 @@ class Stepping:
         reason = None
         if self._kernel_option is False:
             reason = "Simulation(kernel=False)"
+        elif self._loop_solvers:
+            reason = (f"the system has {len(self._loop_solvers)} algebraic loop(s) to solve by iteration "
+                      "(the kernel does not iterate; algebraic_loops='delay' breaks them by a one-step delay)")
         elif self._kernel_option is None and not sk.kernel_enabled():
             reason = "STEWART_COSIM_KERNEL=0 in the environment"
         else:

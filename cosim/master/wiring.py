@@ -260,5 +260,6 @@ class Wiring:
                 self._fetch(p, 0)
             if np.array_equal(before, self._bus, equal_nan=True):
                 return
-        _log.warning("initial values did not settle after %d exchanges (an algebraic loop in initialization "
-                     "mode?); continuing with the last values", max_passes)
+        if not self._init_loop_solvers:  # else the loops are solved next, by iteration
+            _log.warning("initial values did not settle after %d exchanges (an algebraic loop in initialization "
+                         "mode?); continuing with the last values", max_passes)

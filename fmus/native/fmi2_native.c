@@ -45,6 +45,11 @@
 /* the model (native_model.h); Values is defined by native_vars.h */
 size_t model_size(void);
 ModelStatus model_initial_outputs(Values *v, void *model, double start_time, char *msg, size_t n);
+#ifdef NATIVE_FEEDTHROUGH
+/* Compiled with NATIVE_FEEDTHROUGH (test models only): outputs that follow the inputs between
+ * steps (direct feedthrough) are recomputed from the values as they are before every get. */
+void model_feedthrough(Values *v, void *model, double t);
+#endif
 ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
 ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
 
@@ -270,6 +275,12 @@ static fmi2Status prepare_get(Instance *c)
 {
 #ifdef NATIVE_MODEL_EXCHANGE
     if (c->me.is_me && c->b.mode != ST_INIT) return me_prepare_get(c);
+#endif
+#ifdef NATIVE_FEEDTHROUGH
+    if (c->b.mode != ST_INIT) {
+        model_feedthrough(&c->v, c->model, c->b.time);
+        return fmi2OK;
+    }
 #endif
     if (c->b.mode != ST_INIT) return fmi2OK;
     c->msg[0] = 0;

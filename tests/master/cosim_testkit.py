@@ -51,6 +51,30 @@ def build_fmus(scripts: Iterable[Path], dest: Path) -> None:
         raise RuntimeError(f"building the fake FMUs failed:\n{proc.stdout}\n{proc.stderr}")
     for fmu in sorted(dest.glob("*.fmu")):
         assert attach_pyfmu(fmu, strict=True), fmu
+        declare_no_feedthrough(fmu)
+
+
+def declare_no_feedthrough(fmu: Path) -> None:
+    """Give every output ``dependencies=""`` in the FMU's ModelStructure, in place.
+
+    The fake slaves compute their outputs in ``do_step`` (the gain's getter follows its
+    inputs in initialization mode only), so no output depends directly on an input
+    between steps; pythonfmu writes no ``dependencies``, which FMI 2.0 reads as "depends
+    on every input" and the master as an algebraic loop wherever they are wired in a ring.
+    """
+    with zipfile.ZipFile(fmu) as zin:
+        items = [(item, zin.read(item.filename)) for item in zin.infolist()]
+    out = []
+    for item, data in items:
+        if item.filename == "modelDescription.xml":
+            root = etree.fromstring(data)
+            for u in root.iterfind("ModelStructure/Outputs/Unknown"):
+                u.set("dependencies", "")
+            data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+        out.append((item, data))
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item, data in out:
+            zout.writestr(item, data)
 
 
 def add_units(fmu: Path, out: Path, units: Mapping[str, str], definitions: Mapping[str, dict]) -> Path:
