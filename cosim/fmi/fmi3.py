@@ -32,8 +32,9 @@ call they made (``fmi2DoStep``), and the FMU's log line the FMI 3.0 one.
 
 Not supported, refused at set-up with a message naming the component and the
 variable: clocks and clocked variables, Binary, Int64/UInt32/UInt64 (they do not fit
-an FMI 2.0 Integer), String arrays, and structural parameters other than those that
-only fix an array's dimension (those keep their start value and are not exposed).
+an FMI 2.0 Integer), String arrays, and structural parameters other than array
+dimensions (those, fixed or tunable, keep their start value, since configuration mode
+is never entered, and are not exposed).
 FMUs that need event mode are run without it (``eventModeUsed = false``); an FMU that
 asks to terminate in ``fmi3DoStep`` ends the run with fmi2Discard and a log line.
 
@@ -170,10 +171,12 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
             continue
         where = f"component {component!r}: variable {v.name!r} (value reference {v.valueReference}, {v.type})"
         if v.causality == "structuralParameter":
-            if v.valueReference in dimension_vrs and v.variability in ("fixed", "constant"):
-                continue  # fixes an array's dimension at its start value; not exposed
+            if v.valueReference in dimension_vrs:
+                # the dimension of an array, fixed at its start value: configuration mode is never entered,
+                # so a tunable one (the Reference FMU StateSpace's m, n, r) keeps its start too; not exposed
+                continue
             raise UnsupportedFMI3Error(
-                f"{where}: structural parameters are supported only as fixed array dimensions (configuration "
+                f"{where}: structural parameters are supported only as array dimensions (configuration "
                 "mode is not used); this one is not the dimension of an array")
         if v.type in _REFUSED:
             raise UnsupportedFMI3Error(f"{where}: {_REFUSED[v.type]} by this master; use an FMU without it or "
@@ -228,12 +231,31 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
                                        f"{u.variable.name!r} is not a variable the master maps")
         base = var3s[i]
         derivatives += [Unknown(variable=variables[base.flat_start + e]) for e in range(base.count)]
+    def unknowns(listed):  # ModelStructure unknowns, element by element, with their dependencies (algebraic loops)
+        out = []
+        for u in listed:
+            i = by_vr.get(u.variable.valueReference)
+            if i is None:
+                continue
+            deps = None
+            if u.dependencies is not None:
+                deps = []
+                for d in u.dependencies:
+                    j = by_vr.get(d.valueReference)
+                    if j is not None:
+                        deps += [variables[var3s[j].flat_start + e] for e in range(var3s[j].count)]
+            base = var3s[i]
+            out += [Unknown(variable=variables[base.flat_start + e], dependencies=None if deps is None else list(deps))
+                    for e in range(base.count)]
+        return out
+
     flat_md = FlatModelDescription(
         fmiVersion="2.0", modelName=md.modelName, instantiationToken=md.instantiationToken,
         description=md.description, author=md.author, version=md.version, generationTool=md.generationTool,
         generationDateAndTime=md.generationDateAndTime, variableNamingConvention="structured",
         logCategories=md.logCategories, defaultExperiment=md.defaultExperiment, coSimulation=md.coSimulation,
-        modelExchange=md.modelExchange, derivatives=derivatives,
+        modelExchange=md.modelExchange, derivatives=derivatives, outputs=unknowns(md.outputs),
+        initialUnknowns=unknowns(md.initialUnknowns),
         numberOfEventIndicators=int(md.numberOfEventIndicators or 0),
         unitDefinitions=md.unitDefinitions, typeDefinitions=md.typeDefinitions, modelVariables=variables,
         fmi3=md, fmi3_variables=var3s, flat=flat)

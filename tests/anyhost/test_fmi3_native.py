@@ -154,7 +154,7 @@ def _md_with(fmu, tmp_path, extra_xml):
     ('<UInt32 name="n" valueReference="903" causality="structuralParameter" variability="fixed" start="3"/>',
      "variable 'n' (value reference 903, UInt32)"),
     ('<Int32 name="mode" valueReference="904" causality="structuralParameter" variability="tunable" start="3"/>',
-     "structural parameters are supported only as fixed array dimensions"),
+     "structural parameters are supported only as array dimensions"),
 ], ids=["clock", "binary", "uint64", "uint32-structural", "structural"])
 def test_the_adapter_refuses_what_it_cannot_run_naming_component_and_variable(fmus, tmp_path, xml, fragment):
     from cosim.fmi.fmi3 import UnsupportedFMI3Error, flat_model_description
@@ -165,10 +165,14 @@ def test_the_adapter_refuses_what_it_cannot_run_naming_component_and_variable(fm
     assert str(e.value).startswith("component 'controller': ") and fragment in str(e.value)
 
 
-def test_a_structural_parameter_that_fixes_a_dimension_is_accepted(fmus, tmp_path):
+@pytest.mark.parametrize("variability", ["fixed", "tunable"])
+def test_a_structural_parameter_that_fixes_a_dimension_is_accepted(fmus, tmp_path, variability):
+    """Fixed or tunable (the Reference FMU StateSpace's m, n, r are tunable): configuration mode is
+    never entered, so the dimension keeps its start value."""
     from cosim.fmi.fmi3 import flat_model_description
 
-    xml = ('<UInt64 name="n" valueReference="905" causality="structuralParameter" variability="fixed" start="2"/>'
+    xml = (f'<UInt64 name="n" valueReference="905" causality="structuralParameter" variability="{variability}" '
+           'start="2"/>'
            '<Float64 name="gain" valueReference="906" causality="parameter" variability="tunable" start="1 2">'
            '<Dimension valueReference="905"/></Float64>')
     flat = flat_model_description("controller", _md_with(fmus["controller"][0], tmp_path, xml))
