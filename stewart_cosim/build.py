@@ -52,6 +52,8 @@ PYFMU_SOURCE = SOURCE_ROOT / "fmus" / "pyfmu" / "pyfmu_fmi2.c"
 #: the part of the FMI layer that the Python and the native FMUs share
 FMI2_BASE = (SOURCE_ROOT / "fmus" / "common" / "fmi2_base.c", SOURCE_ROOT / "fmus" / "common" / "fmi2_base.h")
 PYFMU_PROBE = SOURCE_ROOT / "fmus" / "pyfmu" / "probe.py"
+#: what the FMU runs in a Python host before it imports its slave (finds or names missing packages)
+PYFMU_ENV = SOURCE_ROOT / "fmus" / "pyfmu" / "env.py"
 #: units a native FMU may use beyond the slaves' (stewart_slavekit.UNIT_DEFINITIONS): base-unit exponents, factor
 UNIT_EXPONENTS = {"mN": ({"kg": 1, "m": 1, "s": -2}, 1e-3)}
 #: what the FMUs' Python needs on a target machine (the slaves import numpy and scipy)
@@ -121,7 +123,7 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
     except CompilerNotFound:
         cc = "no compiler"
     h = hashlib.sha256(f"{pythonfmu.__version__} {__version__} {sys.prefix} {sys.version} {binary} {cc}".encode())
-    extra = [PYFMU_SOURCE, PYFMU_PROBE, *FMI2_BASE]
+    extra = [PYFMU_SOURCE, PYFMU_PROBE, PYFMU_ENV, *FMI2_BASE]
     native = SOURCE_ROOT / "fmus" / "native"
     if src.name in ("StewartPlatform", "LADRC"):  # they step in compiled C (the plant core, the LADRC law)
         extra += [native / "plant_core.c", native / "plant_core.h"]
@@ -303,6 +305,8 @@ def _pyfmu_cfg(module: str, klass: str, guid: str, record: Dict[str, str]) -> st
         "# That Python needs the packages in requirements.txt; see fmus/README.md.",
     ]
     lines += [f"{k} = {record.get(k, '')}" for k in ("python.executable", "python.libpython", "python.version")]
+    lines += ["# Its site-packages: a Python host of that version that lacks a package takes it from there",
+              "# (resources/pyfmu_env.py).", f"python.site = {record.get('python.site', '')}"]
     return "\n".join(lines) + "\n"
 
 
@@ -395,6 +399,7 @@ def attach_pyfmu(fmu: Path | str, cache_dir: Path | str | None = None, python: s
         "sources/README.txt": _SOURCES_README.format(model=model).encode(),
         "resources/pyfmu.cfg": _pyfmu_cfg(module, klass, root.get("guid"), record).encode(),
         "resources/pyfmu_probe.py": PYFMU_PROBE.read_bytes(),
+        "resources/pyfmu_env.py": PYFMU_ENV.read_bytes(),
         "resources/requirements.txt": ("\n".join(RUNTIME_REQUIREMENTS) + "\n").encode(),
     }
     # pythonfmu's binaries (every platform) go: a host must not pick the one with the exit-time bug
@@ -451,7 +456,8 @@ def retarget_fmu(fmu: Path | str, python: str | os.PathLike) -> Dict[str, str]:
         cfg = z.read("resources/pyfmu.cfg").decode()
     record = python_record(python)
     lines = [ln for ln in cfg.splitlines() if not ln.split("=")[0].strip().startswith("python.")]
-    lines += [f"{k} = {record.get(k, '')}" for k in ("python.executable", "python.libpython", "python.version")]
+    lines += [f"{k} = {record.get(k, '')}" for k in ("python.executable", "python.libpython", "python.version",
+                                                       "python.site")]
     _rewrite(fmu, {"resources/pyfmu.cfg": ("\n".join(lines) + "\n").encode()}, drop=lambda n: False)
     return record
 

@@ -9,7 +9,10 @@ Run as ``python -I probe.py``; prints ``key = value`` lines:
     the shared libpython the FMU loads into a process that has no Python
     (empty when this Python has none: it is then usable from Python hosts only);
 ``python.version``
-    ``major.minor``.
+    ``major.minor``;
+``python.site``
+    its site-packages folders, joined by ``os.pathsep`` (a Python host of the same
+    version that lacks a package the FMU needs takes it from there: ``env.py``).
 
 ``stewart-cosim build`` runs it with the building interpreter and writes the lines
 into each FMU's ``resources/pyfmu.cfg``; the FMU itself runs it (shipped as
@@ -43,6 +46,13 @@ def main():
     print("python.executable = " + os.path.abspath(sys.executable))
     print("python.libpython = " + libpython())
     print("python.version = %d.%d" % sys.version_info[:2])
+    paths = sysconfig.get_paths()
+    site = []
+    for key in ("purelib", "platlib"):
+        p = os.path.abspath(paths[key])
+        if p not in site and os.path.isdir(p):
+            site.append(p)
+    print("python.site = " + os.pathsep.join(site))
 
 
 if __name__ == "__main__":

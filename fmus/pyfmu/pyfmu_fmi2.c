@@ -534,6 +534,28 @@ static int create_slave(Instance *c, char *err, size_t n)
     PyObject *res = py.PyUnicode_FromString(c->resources);
     if (sys_path && res && py.PySequence_Contains(sys_path, res) == 0) py.PyList_Insert(sys_path, 0, res);
     DECREF(res);
+    /* resources/pyfmu_env.py: the packages of requirements.txt made importable (in a Python host of the
+     * build's version that lacks some, from the build's site-packages), or an ImportError that names
+     * what is missing and the ways out. An FMU built without it goes straight to the import. */
+    PyObject *env = py.PyImport_ImportModule("pyfmu_env");
+    if (!env) {
+        py.PyErr_Clear();
+    } else {
+        PyObject *prepare = py.PyObject_GetAttrString(env, "prepare");
+        PyObject *args = py.PyTuple_New(1);
+        PyObject *ok = NULL;
+        if (prepare && args && py.PyTuple_SetItem(args, 0, py.PyUnicode_FromString(c->resources)) == 0)
+            ok = py.PyObject_CallObject(prepare, args);
+        DECREF(args); DECREF(prepare); DECREF(env);
+        if (!ok) {
+            char text[2500] = "resources/pyfmu_env.py failed";
+            if (py.PyErr_Occurred()) (void)exception_text(text, sizeof text);
+            snprintf(err, n, "cannot create the Python slave %s.%s from %s: %s", c->module, c->klass, c->resources,
+                     text);
+            return 0;
+        }
+        DECREF(ok);
+    }
     PyObject *module = py.PyImport_ImportModule(c->module);
     PyObject *cls = module ? py.PyObject_GetAttrString(module, c->klass) : NULL;
     PyObject *args = py.PyTuple_New(0), *kwargs = py.PyDict_New();
