@@ -64,15 +64,16 @@ typedef struct {
     ME_FIELDS
 } Instance;
 
-typedef struct {
-    uint32_t magic;
-    int32_t mode;
-    double time;
-    Values v;
-    /* followed by model_bytes of model state */
-} StateHead;
+#include "native_state.h" /* FMU states and their serialized form (shared with fmi3_native.c) */
 
-#define STATE_MAGIC 0x53544E31u /* "STN1" */
+#ifdef NATIVE_MODEL_EXCHANGE /* a state keeps model exchange's event or continuous-time mode */
+#define STATE_FLAG(c) ((c)->me.event_mode)
+#define STATE_FLAG_RESTORE(c, f) do { (c)->me.event_mode = (f); (c)->me.stale = 1; } while (0)
+#else
+#define STATE_FLAG(c) 0
+#define STATE_FLAG_RESTORE(c, f) ((void)(f))
+#endif
+#define N_MODES (ST_FATAL + 1)
 
 /* every variable at its start value */
 static void set_defaults(Values *v)
@@ -414,18 +415,14 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c_, fmi2Real currentCommunicatio
     return report(c, "fmi2DoStep", ms);
 }
 
-/* ------------------------------------------------------------------ FMU state */
+/* ------------------------------------------------------------------ FMU state (native_state.h) */
 FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 {
     CHECK(c, "fmi2GetFMUstate", FMI2_CAN_STATE & ~FMI2_MODE(ST_ERROR));
     if (!FMUstate) { ERR(c, "fmi2GetFMUstate: FMUstate is NULL"); return fmi2Error; }
-    StateHead *st = *FMUstate ? (StateHead *)*FMUstate : malloc(sizeof(StateHead) + c->model_bytes);
+    NativeState *st = native_state_save((NativeState *)*FMUstate, (int)c->b.mode, STATE_FLAG(c), c->b.time, &c->v,
+                                        c->model, c->model_bytes);
     if (!st) { ERR(c, "fmi2GetFMUstate: out of memory"); return fmi2Error; }
-    st->magic = STATE_MAGIC;
-    st->mode = (int32_t)c->b.mode;
-    st->time = c->b.time;
-    memcpy(&st->v, &c->v, sizeof c->v);
-    memcpy((unsigned char *)(st + 1), c->model, c->model_bytes);
     *FMUstate = st;
     return fmi2OK;
 }
@@ -433,12 +430,13 @@ FMI2_Export fmi2Status fmi2GetFMUstate(fmi2Component c_, fmi2FMUstate *FMUstate)
 FMI2_Export fmi2Status fmi2SetFMUstate(fmi2Component c_, fmi2FMUstate FMUstate)
 {
     CHECK(c, "fmi2SetFMUstate", FMI2_CAN_STATE);
-    const StateHead *st = (const StateHead *)FMUstate;
-    if (!st || st->magic != STATE_MAGIC) { ERR(c, "fmi2SetFMUstate: not a state of this FMU"); return fmi2Error; }
+    const NativeState *st = (const NativeState *)FMUstate;
+    char why[256];
+    if (!native_state_valid(st, N_MODES, why, sizeof why)) { ERR(c, "fmi2SetFMUstate: %s", why); return fmi2Error; }
     c->b.mode = (Fmi2Mode)st->mode;
     c->b.time = st->time;
-    memcpy(&c->v, &st->v, sizeof c->v);
-    memcpy(c->model, (const unsigned char *)(st + 1), c->model_bytes);
+    STATE_FLAG_RESTORE(c, st->flag);
+    native_state_restore(st, &c->v, c->model, c->model_bytes);
     return fmi2OK;
 }
 
@@ -458,7 +456,7 @@ FMI2_Export fmi2Status fmi2SerializedFMUstateSize(fmi2Component c_, fmi2FMUstate
     CHECK(c, "fmi2SerializedFMUstateSize", FMI2_CAN_STATE);
     (void)FMUstate;
     if (!size) return fmi2Error;
-    *size = sizeof(StateHead) + c->model_bytes;
+    *size = native_serial_bytes(c->model_bytes);
     return fmi2OK;
 }
 
@@ -466,12 +464,17 @@ FMI2_Export fmi2Status fmi2SerializeFMUstate(fmi2Component c_, fmi2FMUstate FMUs
                                              size_t size)
 {
     CHECK(c, "fmi2SerializeFMUstate", FMI2_CAN_STATE);
-    const size_t need = sizeof(StateHead) + c->model_bytes;
-    if (!FMUstate || !serializedState || size < need) {
-        ERR(c, "fmi2SerializeFMUstate: need a state and a buffer of %zu bytes (got %zu)", need, size);
+    const size_t need = native_serial_bytes(c->model_bytes);
+    char why[256];
+    if (!serializedState || size < need) {
+        ERR(c, "fmi2SerializeFMUstate: need a buffer of %zu bytes (got %zu)", need, size);
         return fmi2Error;
     }
-    memcpy(serializedState, FMUstate, need);
+    if (!native_state_valid((const NativeState *)FMUstate, N_MODES, why, sizeof why)) {
+        ERR(c, "fmi2SerializeFMUstate: %s", why);
+        return fmi2Error;
+    }
+    native_serialize((const NativeState *)FMUstate, c->model_bytes, (unsigned char *)serializedState);
     return fmi2OK;
 }
 
@@ -479,16 +482,11 @@ FMI2_Export fmi2Status fmi2DeSerializeFMUstate(fmi2Component c_, const fmi2Byte 
                                                fmi2FMUstate *FMUstate)
 {
     CHECK(c, "fmi2DeSerializeFMUstate", FMI2_CAN_STATE);
-    const size_t need = sizeof(StateHead) + c->model_bytes;
-    uint32_t magic = 0;
-    if (serializedState && size >= sizeof magic) memcpy(&magic, serializedState, sizeof magic);
-    if (!FMUstate || size != need || magic != STATE_MAGIC) {
-        ERR(c, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (%zu bytes, %zu expected)", size, need);
-        return fmi2Error;
-    }
-    void *st = *FMUstate ? *FMUstate : malloc(need);
-    if (!st) { ERR(c, "fmi2DeSerializeFMUstate: out of memory"); return fmi2Error; }
-    memcpy(st, serializedState, need);
+    char why[512];
+    if (!FMUstate) { ERR(c, "fmi2DeSerializeFMUstate: FMUstate is NULL"); return fmi2Error; }
+    NativeState *st = native_deserialize((const unsigned char *)serializedState, size, c->model_bytes, N_MODES,
+                                         (NativeState *)*FMUstate, why, sizeof why);
+    if (!st) { ERR(c, "fmi2DeSerializeFMUstate: refused: %s", why); return fmi2Error; }
     *FMUstate = st;
     return fmi2OK;
 }

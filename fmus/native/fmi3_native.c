@@ -62,15 +62,9 @@ typedef struct {
     char msg[2048];
 } Instance;
 
-typedef struct {
-    uint32_t magic;
-    int32_t mode;
-    double time;
-    Values v;
-    /* followed by model_bytes of model state */
-} StateHead;
+#include "native_state.h" /* FMU states and their serialized form (shared with fmi2_native.c) */
 
-#define STATE_MAGIC 0x53544E33u /* "STN3" */
+#define N_MODES (M_ERROR + 1)
 
 /* ------------------------------------------------------------------ logging */
 static void logf_(Instance *c, fmi3Status status, const char *category, const char *fmt, ...)
@@ -531,18 +525,14 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
     return report(c, "fmi3DoStep", ms);
 }
 
-/* ------------------------------------------------------------------ FMU state */
+/* ------------------------------------------------------------------ FMU state (native_state.h) */
 FMI3_Export fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
 {
     CHECK(c, "fmi3GetFMUState", CAN_GET & ~MODE(M_ERROR));
     if (!FMUState) { ERR(c, "fmi3GetFMUState: FMUState is NULL"); return fmi3Error; }
-    StateHead *st = *FMUState ? (StateHead *)*FMUState : malloc(sizeof(StateHead) + c->model_bytes);
+    NativeState *st = native_state_save((NativeState *)*FMUState, (int)c->mode, 0, c->time, &c->v, c->model,
+                                        c->model_bytes);
     if (!st) { ERR(c, "fmi3GetFMUState: out of memory"); return fmi3Error; }
-    st->magic = STATE_MAGIC;
-    st->mode = (int32_t)c->mode;
-    st->time = c->time;
-    memcpy(&st->v, &c->v, sizeof c->v);
-    memcpy((unsigned char *)(st + 1), c->model, c->model_bytes);
     *FMUState = st;
     return fmi3OK;
 }
@@ -550,12 +540,12 @@ FMI3_Export fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUS
 FMI3_Export fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
 {
     CHECK(c, "fmi3SetFMUState", CAN_GET);
-    const StateHead *st = (const StateHead *)FMUState;
-    if (!st || st->magic != STATE_MAGIC) { ERR(c, "fmi3SetFMUState: not a state of this FMU"); return fmi3Error; }
+    const NativeState *st = (const NativeState *)FMUState;
+    char why[256];
+    if (!native_state_valid(st, N_MODES, why, sizeof why)) { ERR(c, "fmi3SetFMUState: %s", why); return fmi3Error; }
     c->mode = (Mode)st->mode;
     c->time = st->time;
-    memcpy(&c->v, &st->v, sizeof c->v);
-    memcpy(c->model, (const unsigned char *)(st + 1), c->model_bytes);
+    native_state_restore(st, &c->v, c->model, c->model_bytes);
     return fmi3OK;
 }
 
@@ -574,7 +564,7 @@ FMI3_Export fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMU
     CHECK(c, "fmi3SerializedFMUStateSize", CAN_GET);
     (void)FMUState;
     if (!size) return fmi3Error;
-    *size = sizeof(StateHead) + c->model_bytes;
+    *size = native_serial_bytes(c->model_bytes);
     return fmi3OK;
 }
 
@@ -582,12 +572,17 @@ FMI3_Export fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState
                                              size_t size)
 {
     CHECK(c, "fmi3SerializeFMUState", CAN_GET);
-    const size_t need = sizeof(StateHead) + c->model_bytes;
-    if (!FMUState || !serializedState || size < need) {
-        ERR(c, "fmi3SerializeFMUState: need a state and a buffer of %zu bytes (got %zu)", need, size);
+    const size_t need = native_serial_bytes(c->model_bytes);
+    char why[256];
+    if (!serializedState || size < need) {
+        ERR(c, "fmi3SerializeFMUState: need a buffer of %zu bytes (got %zu)", need, size);
         return fmi3Error;
     }
-    memcpy(serializedState, FMUState, need);
+    if (!native_state_valid((const NativeState *)FMUState, N_MODES, why, sizeof why)) {
+        ERR(c, "fmi3SerializeFMUState: %s", why);
+        return fmi3Error;
+    }
+    native_serialize((const NativeState *)FMUState, c->model_bytes, (unsigned char *)serializedState);
     return fmi3OK;
 }
 
@@ -595,16 +590,11 @@ FMI3_Export fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3
                                                fmi3FMUState *FMUState)
 {
     CHECK(c, "fmi3DeserializeFMUState", CAN_GET);
-    const size_t need = sizeof(StateHead) + c->model_bytes;
-    uint32_t magic = 0;
-    if (serializedState && size >= sizeof magic) memcpy(&magic, serializedState, sizeof magic);
-    if (!FMUState || size != need || magic != STATE_MAGIC) {
-        ERR(c, "fmi3DeserializeFMUState: not a serialized state of this FMU (%zu bytes, %zu expected)", size, need);
-        return fmi3Error;
-    }
-    void *st = *FMUState ? *FMUState : malloc(need);
-    if (!st) { ERR(c, "fmi3DeserializeFMUState: out of memory"); return fmi3Error; }
-    memcpy(st, serializedState, need);
+    char why[512];
+    if (!FMUState) { ERR(c, "fmi3DeserializeFMUState: FMUState is NULL"); return fmi3Error; }
+    NativeState *st = native_deserialize((const unsigned char *)serializedState, size, c->model_bytes, N_MODES,
+                                         (NativeState *)*FMUState, why, sizeof why);
+    if (!st) { ERR(c, "fmi3DeserializeFMUState: refused: %s", why); return fmi3Error; }
     *FMUState = st;
     return fmi3OK;
 }

@@ -263,3 +263,117 @@ def test_fmu_state_round_trips_exactly_also_serialized(native_fmus, component):
             assert s.call("fmi2FreeFMUstate", byref(st)) == OK
     finally:
         s.free()
+
+
+# --------------------------------------------------------------------------- serialized states are checked
+#: SerialHeader of fmus/native/native_state.h: magic[8], format u32, header_bytes u32, model[64], guid[64],
+#: payload_bytes u64, checksum u64
+FORMAT_AT, MODEL_AT, GUID_AT, HEADER_BYTES = 8, 16, 80, 160
+
+
+def _serialized(s: "Raw"):
+    state = c_void_p()
+    assert s.call("fmi2GetFMUstate", byref(state)) == OK, s.text
+    size = ctypes.c_size_t()
+    assert s.call("fmi2SerializedFMUstateSize", state, byref(size)) == OK
+    blob = (ctypes.c_char * size.value)()
+    assert s.call("fmi2SerializeFMUstate", state, blob, size) == OK, s.text
+    assert s.call("fmi2FreeFMUstate", byref(state)) == OK
+    return bytes(blob)
+
+
+def _deserialize(s: "Raw", data: bytes):
+    buf = (ctypes.c_char * max(len(data), 1)).from_buffer_copy(data or b"\0")
+    copy = c_void_p()
+    status = s.call("fmi2DeSerializeFMUstate", buf, ctypes.c_size_t(len(data)), byref(copy))
+    return status, copy
+
+
+def _edit(data: bytes, at: int, new: bytes) -> bytes:
+    return data[:at] + new + data[at + len(new):]
+
+
+@pytest.fixture(scope="module")
+def serialized_states(native_fmus):
+    """``{component: bytes}``: a state of each native FMU after 5 steps, serialized."""
+    out = {}
+    for component in NATIVE:
+        host = native_fmus[component][1]
+        s = Raw(host)
+        try:
+            assert s.init() == OK
+            for k in range(5):
+                assert s.step(k) == OK, s.text
+            out[component] = _serialized(s)
+        finally:
+            s.free()
+    return out
+
+
+@pytest.mark.parametrize("case, reason", [
+    ("empty", "0 bytes are too few for a serialized state"),
+    ("truncated", "a state of this FMU is"),
+    ("one byte more", "a state of this FMU is"),
+    ("no header", "no STWCSTAT header"),
+    ("another format", "serialized in format 2"),
+    ("another FMU's", "a state of the FMU"),
+    ("another build's", "a state of another build of"),
+    ("a flipped bit", "the bytes were altered"),
+    ("the last byte altered", "the bytes were altered"),
+])
+@pytest.mark.parametrize("component", list(NATIVE), ids=list(NATIVE.values()))
+def test_a_serialized_state_that_is_not_this_fmus_is_refused_and_changes_nothing(native_fmus, serialized_states,
+                                                                                 component, case, reason):
+    """fmi2DeSerializeFMUstate checks the header (magic, format, FMU, GUID, size) and the payload's checksum:
+    fmi2Error with the reason, no state created, and the instance steps on as if nothing happened."""
+    import struct
+
+    host = native_fmus[component][1]
+    good = serialized_states[component]
+    other = serialized_states["controller" if component == "plant" else "plant"]
+    data = {
+        "empty": b"",
+        "truncated": good[:-1],
+        "one byte more": good + b"\0",
+        "no header": _edit(good, 0, b"XTWCSTAT"),
+        "another format": _edit(good, FORMAT_AT, struct.pack("=I", 2)),
+        "another FMU's": other,
+        "another build's": _edit(good, GUID_AT + 1, b"#"),
+        "a flipped bit": _edit(good, HEADER_BYTES + 40, bytes([good[HEADER_BYTES + 40] ^ 0x01])),
+        "the last byte altered": _edit(good, len(good) - 1, bytes([good[-1] ^ 0xFF])),
+    }[case]
+    drive = host.names("input")[0]
+    outputs = []
+    for refuse in (False, True):
+        s = Raw(host)
+        try:
+            assert s.init() == OK
+            for k in range(8):
+                if refuse and k == 3:
+                    status, copy = _deserialize(s, data)
+                    assert status == ERROR and copy.value is None
+                    assert "fmi2DeSerializeFMUstate: refused: " in s.text and reason in s.text, s.text
+                assert s.set_real([drive], [1e-4 * np.sin(0.3 * k)]) == OK and s.step(k) == OK, s.text
+            outputs.append(s.get_real(host.outputs))
+        finally:
+            s.free()
+    assert outputs[0] == outputs[1]
+
+
+@pytest.mark.parametrize("component", list(NATIVE), ids=list(NATIVE.values()))
+def test_the_header_names_the_fmu_and_a_good_state_still_loads(native_fmus, serialized_states, component):
+    host = native_fmus[component][1]
+    good = serialized_states[component]
+    assert good[:8] == b"STWCSTAT"
+    assert good[MODEL_AT:MODEL_AT + 64].rstrip(b"\0").decode() == host.model_identifier
+    assert good[GUID_AT:GUID_AT + 64].rstrip(b"\0").decode() == host.guid
+    s = Raw(host)
+    try:
+        assert s.init() == OK
+        status, copy = _deserialize(s, good)
+        assert status == OK and copy.value is not None, s.text
+        assert s.call("fmi2SetFMUstate", copy) == OK, s.text
+        assert s.step(5) == OK, s.text  # the state is at t = 5 steps
+        assert s.call("fmi2FreeFMUstate", byref(copy)) == OK
+    finally:
+        s.free()

@@ -285,6 +285,55 @@ def test_the_native_model_exchange_layer_refuses_calls_out_of_order(balls, tmp_p
     fmu.freeInstance()
 
 
+def test_an_fmu_state_keeps_the_event_or_continuous_time_mode(balls, tmp_path):
+    """A state saved in event mode restores event mode, one saved in continuous-time mode that mode,
+    whatever mode the instance is in when it is restored; serialized too."""
+    import ctypes
+
+    from fmpy import calloc, extract, free, read_model_description
+    from fmpy.fmi2 import (FMU2Model, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    md = read_model_description(str(balls["me"]))
+    messages = []
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=extract(str(balls["me"]), str(tmp_path / "ball")),
+                    modelIdentifier=md.modelExchange.modelIdentifier, instanceName="ball")
+    cb = fmi2CallbackFunctions()
+    cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append(msg.decode()))
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu.instantiate(callbacks=cb, loggingOn=True)
+    raw, c = fmu._functions, fmu.component
+    x = (ctypes.c_double * 2)()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()  # event mode
+    in_event = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(in_event)
+    fmu.enterContinuousTimeMode()
+    in_continuous = fmu.getFMUstate()
+    assert raw["fmi2NewDiscreteStates"](c, None) == 3  # the control: refused in continuous-time mode
+
+    def in_event_mode():
+        """Each mode's own call answers: fmi2SetContinuousStates only in continuous-time mode."""
+        status = raw["fmi2SetContinuousStates"](c, x, 2)
+        assert status in (0, 3), messages[-1:]
+        return status == 3 and "not allowed in event mode" in messages[-1]
+
+    assert raw["fmi2GetContinuousStates"](c, x, 2) == 0 and not in_event_mode()
+    fmu.setFMUstate(in_event)  # restored while in continuous-time mode
+    assert in_event_mode()
+    fmu.setFMUstate(in_continuous)  # restored while in event mode
+    assert not in_event_mode()
+    copy = fmu.deSerializeFMUstate(blob)
+    fmu.setFMUstate(copy)
+    assert in_event_mode()
+    for st in (in_event, in_continuous, copy):
+        fmu.freeFMUstate(st)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 @pytest.mark.parametrize("solver", ["fixed-step", "cvode"])
 @pytest.mark.parametrize("step,kick", [(0.1, 0.3), (0.1, 0.7), (0.003, 0.3), (1e-3, 0.6)],
                          ids=["0.1-0.3", "0.1-0.7", "0.003-0.3", "0.001-0.6"])
