@@ -245,3 +245,30 @@ def test_a_plain_c_host_with_an_empty_environment_gives_fmpys_numbers(fmus, comp
     expected = _fmpy_replay(fmu, tmp_path / "replay", in_vrs, out.valueReference, out.shape[0], steps, h)
     assert np.array_equal(got[:, 1:], expected)
     assert np.ptp(expected) > 0, "nothing moves: the comparison would say little"
+
+
+@pytest.mark.parametrize("component", list(PAIRS))
+def test_a_serialized_fmi3_state_round_trips_and_a_corrupted_one_is_refused(fmus, component, tmp_path):
+    """The FMI 3.0 layer shares the FMI 2.0 one's states (``native_state.h``): the same header and checks."""
+    s = _Raw3(fmus[component][0], tmp_path / "x")
+    s.f.enterInitializationMode(startTime=0.0)
+    s.f.exitInitializationMode()
+    for k in range(4):
+        s.f.doStep(currentCommunicationPoint=k * 5e-4, communicationStepSize=5e-4)
+    state = s.f.getFMUState()
+    blob = bytes(s.f.serializeFMUState(state))
+    assert blob[:8] == b"STWCSTAT"
+    copy = s.f.deserializeFMUState(blob)
+    s.f.setFMUState(copy)
+    bad = blob[:200] + bytes([blob[200] ^ 0x10]) + blob[201:]
+    with pytest.raises(Exception):
+        s.f.deserializeFMUState(bad)
+    assert "fmi3DeserializeFMUState: refused: the bytes were altered" in s.log[-1]
+    with pytest.raises(Exception):
+        s.f.deserializeFMUState(blob[:-8])
+    assert "fmi3DeserializeFMUState: refused: " in s.log[-1] and "a state of this FMU is" in s.log[-1]
+    s.f.doStep(currentCommunicationPoint=4 * 5e-4, communicationStepSize=5e-4)  # the instance steps on
+    for st in (state, copy):
+        s.f.freeFMUState(st)
+    s.f.terminate()
+    s.f.freeInstance()
