@@ -54,6 +54,8 @@ DEFAULT_LOOP_TOLERANCE = 1e-10
 #: absolute floor of the tolerance (values near zero)
 LOOP_ATOL = 1e-14
 MAX_FIXED_POINT = 50
+#: the connection types the bus carries (and so a loop's unknowns can be)
+_CARRIED = ("Real", "Integer", "Boolean", "Enumeration")
 MAX_NEWTON = 20
 
 
@@ -212,7 +214,7 @@ def find_loops(order: Sequence[str], model_descriptions: Mapping[str, object], l
                 add(f"{comp}\0{i}", f"{comp}\0{out}")
     connections = []
     for l in links:
-        if l.source.component is None or l.target.component is None:
+        if l.source.component is None or l.target.component is None or l.type not in _CARRIED:
             continue
         a, b = f"{l.source.component}\0{l.source.name}", f"{l.target.component}\0{l.target.name}"
         add(a, b)
