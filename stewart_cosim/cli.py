@@ -212,6 +212,10 @@ def add_system_arguments(p: argparse.ArgumentParser, positional: bool = True) ->
         p.add_argument("ssp", nargs="?", metavar="SSP", help=help_ssp)
     else:
         p.add_argument("--ssp", metavar="SSP", help=help_ssp)
+    p.add_argument("--variant", metavar="NAME",
+                   help="one of the package's system structures: an .ssd at the root of the .ssp or folder "
+                        "(`--variant native` opens native.ssd; `validate` lists them); default "
+                        "SystemStructure.ssd")
     p.add_argument("--parameter-set", "-p", action="append", default=[], metavar="NAME",
                    help="apply a named parameter set of the package (passive, ladrc_100_100, ladrc_500_100, "
                         "ladrc_500_500, model_x0.2, model_x5, shock, sine_60.6) or an .ssv file, after the "
@@ -245,7 +249,7 @@ def open_system(args: argparse.Namespace):
         start_values = parse_set_options(args.set)
     except ValueError as e:
         raise UsageError(str(e)) from None
-    runnable = runnable_ssp(args.ssp, args.build_dir)
+    runnable = runnable_ssp(args.ssp, args.build_dir, variant=getattr(args, "variant", None))
     if runnable.packed_from is not None:  # on stderr: stdout may be data (params --json)
         print(f"packed {_rel(runnable.packed_from)} with the FMUs in {_rel(Path(args.build_dir) / 'fmus')} "
               f"into {_rel(runnable.path)}", file=sys.stderr, flush=True)
@@ -690,6 +694,9 @@ def _add_validate(sub) -> argparse.ArgumentParser:
                    help="do not instantiate and initialize the FMUs")
     p.add_argument("--build-dir", default=str(DEFAULT_BUILD), metavar="DIR",
                    help="where FMUs are built for folders without them (default: %(default)s)")
+    p.add_argument("--variant", metavar="NAME",
+                   help="validate this system structure of each package (an .ssd at its root; default: "
+                        "SystemStructure.ssd; the report lists the package's variants)")
     p.add_argument("--quiet", "-q", action="store_true", help="print only problems and the verdict")
     p.set_defaults(func=_cmd_validate)
     return p
@@ -716,7 +723,8 @@ def _cmd_validate(args) -> int:
 
     failed = 0
     for path in args.paths:
-        report = check_path(path, args.build_dir, strict=args.strict, initialize=args.initialize)
+        report = check_path(path, args.build_dir, strict=args.strict, initialize=args.initialize,
+                            variant=args.variant)
         failed += _print_report(report, args.quiet) != EXIT_OK
     if len(args.paths) > 1:
         _say(f"{'OK' if not failed else 'FAILED'}: {len(args.paths) - failed} of {len(args.paths)} valid")

@@ -29,7 +29,7 @@ from stewart_cosim.build import check_fmu
 from cosim.master.coupling import variable_unit
 from cosim.errors import ConnectionCheckError, CosimError, SSPError
 from cosim.master.parameters import assignments_from_mapping, assignments_from_sets, convert_value, resolve_values
-from cosim.ssp import SSPPackage, binding_assignments, load_parameter_sets, read_ssd, validate_ssp
+from cosim.ssp import DEFAULT_SSD, SSPPackage, binding_assignments, load_parameter_sets, read_ssd, validate_ssp
 from stewart_cosim.system import DEFAULT_BUILD, is_buildable_source, runnable_ssp
 
 __all__ = ["CheckReport", "check_fmu_file", "check_system", "check_path", "parameter_table", "PARAMETER_CAUSALITIES"]
@@ -95,7 +95,7 @@ def check_fmu_file(path: Union[str, os.PathLike], label: Optional[str] = None) -
 
 
 def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLike] = DEFAULT_BUILD,
-                 strict: bool = False, initialize: bool = True) -> CheckReport:
+                 strict: bool = False, initialize: bool = True, variant: Optional[str] = None) -> CheckReport:
     """Validate an SSP without stepping it.
 
     Parameters
@@ -114,6 +114,9 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
         Also instantiate every FMU, set the bound parameters and go through
         initialization mode (no step is taken): the FMUs refuse parameters out of
         their valid range there. Default True.
+    variant : str, optional
+        The package's system structure to check (``native`` for ``native.ssd``); default
+        ``SystemStructure.ssd``. The report notes every variant the package holds.
 
     Returns
     -------
@@ -123,7 +126,7 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
 
     report = CheckReport(str(path))
     try:
-        runnable = runnable_ssp(path, build_dir)
+        runnable = runnable_ssp(path, build_dir, variant=variant)
     except SSPError as e:
         report.problems.append(str(e))
         if Path(path).exists() and Path(path).suffix.lower() != ".fmu":
@@ -144,6 +147,14 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
     report.problems += problems
     package = SSPPackage(target)
     members = package.members()
+    source_variants = SSPPackage(path).variants() if Path(path).is_dir() or Path(path).suffix.lower() == ".ssp" \
+        else []
+    if len(source_variants) > 1:
+        chosen = runnable.ssd_name or (f"{variant}.ssd" if variant and not variant.endswith(".ssd") else variant) \
+            or DEFAULT_SSD
+        report.notes.append(f"variants: {len(source_variants)} system structures in {path}: "
+                            + ", ".join(f"{m}{' (checked)' if m == chosen else ''}" for m in source_variants)
+                            + " (--variant NAME checks another)")
     n_ssd = sum(1 for m in members if m.endswith(".ssd") and "/" not in m)
     n_ssv = sum(1 for m in members if m.endswith(".ssv"))
     report.checked.append(f"XSD and references: {n_ssd} SSD, {n_ssv} SSV (SSP 1.0 schemas; a version=\"2.0\" "
@@ -192,11 +203,11 @@ def check_system(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLik
 
 
 def check_path(path: Union[str, os.PathLike], build_dir: Union[str, os.PathLike] = DEFAULT_BUILD,
-               strict: bool = False, initialize: bool = True) -> CheckReport:
+               strict: bool = False, initialize: bool = True, variant: Optional[str] = None) -> CheckReport:
     """:func:`check_fmu_file` for an ``.fmu``, else :func:`check_system`."""
     if Path(path).suffix.lower() == ".fmu":
         return check_fmu_file(path)
-    return check_system(path, build_dir, strict=strict, initialize=initialize)
+    return check_system(path, build_dir, strict=strict, initialize=initialize, variant=variant)
 
 
 # --------------------------------------------------------------------------- parameters

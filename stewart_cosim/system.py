@@ -15,7 +15,7 @@ from typing import Optional, Tuple, Union
 
 from stewart_cosim.build import FMU_SOURCES, build_all
 from cosim.errors import SSPError
-from cosim.ssp import DEFAULT_SSD, pack_folder, read_ssd
+from cosim.ssp import DEFAULT_SSD, SSPPackage, pack_folder, read_ssd
 from stewart_cosim.tree import TREE_ROOT
 
 __all__ = ["SSP_SOURCE", "DEFAULT_BUILD", "PACKAGE_NAME", "RunnableSSP", "default_ssp", "pack_folder",
@@ -70,7 +70,7 @@ def is_buildable_source(source: str) -> bool:
 
 
 def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path] = DEFAULT_BUILD,
-                 force: bool = False) -> RunnableSSP:
+                 force: bool = False, variant: Optional[str] = None) -> RunnableSSP:
     """Resolve what a user names into a package the master can run.
 
     Parameters
@@ -88,6 +88,10 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
         Where FMUs are built and packages written (default ``build``).
     force : bool, optional
         Rebuild the FMUs even if their sources are unchanged.
+    variant : str, optional
+        One of the package's system structures (``native`` or ``native.ssd``: an ``.ssd``
+        at the root of the archive or folder; with no ``path``, of ``ssp/``); default
+        ``SystemStructure.ssd``.
 
     Returns
     -------
@@ -102,13 +106,23 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
         Building an FMU failed.
     """
     build_dir = Path(build_dir)
-    if path is None:
+    if path is None and variant is None:
         return RunnableSSP(default_ssp(build_dir, force=force), None, SSP_SOURCE,
                            tuple(sorted((build_dir / "fmus").glob("*.fmu"))))
-    p = Path(path)
+    p = Path(path) if path is not None else SSP_SOURCE
     if not p.exists():
         raise SSPError("no such file or folder; give an .ssp archive, an SSP folder or an .ssd file "
                        "(or nothing, for the default system)", file=str(p))
+    if variant is not None:
+        if p.is_file() and p.suffix.lower() == ".ssd":
+            raise SSPError(f"both an .ssd file and a variant ({variant!r}) are given; give the package (its "
+                           "folder or .ssp) with the variant, or the .ssd alone", file=str(p))
+        if p.is_file() and p.suffix.lower() == ".fmu":
+            raise SSPError("this is an FMU, not an SSP", file=str(p))
+        member = SSPPackage(p).variant(variant)
+        if p.is_file():  # an archive: open it at that SSD
+            return RunnableSSP(p, member if member != DEFAULT_SSD else None)
+        p = p / member  # a folder: as its .ssd file
     suffix = p.suffix.lower()
     if p.is_file() and suffix == ".fmu":
         raise SSPError("this is an FMU, not an SSP; `stewart-cosim validate` checks FMUs, `run` needs a "

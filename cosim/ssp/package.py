@@ -73,6 +73,27 @@ class SSPPackage:
                 return [n for n in zf.namelist() if not n.endswith("/")]
         return sorted(f.relative_to(self.path).as_posix() for f in self.path.rglob("*") if f.is_file())
 
+    def variants(self) -> List[str]:
+        """The system structures of the package: every ``.ssd`` at its root, ``SystemStructure.ssd``
+        (the default) first. An ``.ssp`` may hold several variants of a system (SSP 1.0, 7.3)."""
+        ssds = sorted(m for m in self.members() if "/" not in m and m.lower().endswith(".ssd"))
+        return sorted(ssds, key=lambda m: m != DEFAULT_SSD)
+
+    def variant(self, name: str) -> str:
+        """The ``.ssd`` member a variant name means (``native`` or ``native.ssd``).
+
+        Raises
+        ------
+        SSPError
+            If the package has no such SSD; the message lists those it has.
+        """
+        have = self.variants()
+        for candidate in (name, f"{name}.ssd"):
+            if candidate in have:
+                return candidate
+        raise SSPError(f"the package has no variant {name!r}; it has "
+                       + ", ".join(f"{Path(m).stem} ({m})" for m in have), file=str(self.path))
+
     def exists(self, member: str) -> bool:
         """True if the package holds that file."""
         member = self._member(member)
