@@ -53,8 +53,14 @@ Parameter mappings (``ssd:ParameterMapping``: an ``.ssm`` of the package or inli
 rename and transform the values of their binding (LinearTransformation, Boolean,
 Integer and Enumeration mapping transformations) before the binding applies them.
 
+Signal dictionaries (``ssd:SignalDictionaries``, a ``.ssb`` of the package or inline,
+and the ``ssd:SignalDictionaryReference`` elements whose connectors are their entries)
+are flattened too: every reference to a dictionary (found by name in the system, then
+in the enclosing ones) shares its entries, and an entry joins its one writer to each of
+its readers by direct connections. They are written back as read.
+
 Limitations (refused with :class:`~cosim.errors.SSPError`, never silently
-ignored): signal dictionaries, parameter bindings of other MIME types. A
+ignored): parameter bindings and signal dictionaries of other MIME types. A
 parameter mapping is read, not written back. Geometry elements are not kept.
 """
 from __future__ import annotations
@@ -64,9 +70,9 @@ from cosim.ssp.names import (
     OSP_ANNOTATION_TYPE, OSP_NS, PARAMETER_SET_MIME_TYPE, VALUE_TYPES
 )
 from cosim.ssp.model import (
-    Annotation, Component, Connection, Connector, DefaultExperiment, LinearTransformation, MappingEntry,
-    MasterSettings, Parameter, ParameterAssignment, ParameterBinding, ParameterMapping, ParameterSet, System,
-    SystemStructure, Unit
+    Annotation, Component, Connection, Connector, DefaultExperiment, DictionaryEntry, LinearTransformation,
+    MappingEntry, MasterSettings, Parameter, ParameterAssignment, ParameterBinding, ParameterMapping, ParameterSet,
+    SignalDictionary, SignalDictionaryReference, System, SystemStructure, Unit
 )
 from cosim.ssp.package import SSPPackage
 from cosim.ssp.read import read_ssd, read_ssv
@@ -76,7 +82,7 @@ from cosim.ssp.write import (
     ssd_to_bytes, ssv_to_bytes, write_ssd, write_ssv, step_size_annotations, master_annotation
 )
 from cosim.ssp.pack import pack_ssp, pack_folder
-from cosim.ssp.validate import validate_ssd, validate_ssv, validate_ssp, ssp2_as_ssp1
+from cosim.ssp.validate import validate_ssb, validate_ssd, validate_ssv, validate_ssp, ssp2_as_ssp1
 from cosim.ssp.resolve import binding_assignments, load_parameter_sets, find_parameter_set, split_hierarchical_name
 
 __all__ = [
@@ -108,6 +114,7 @@ __all__ = [
     "validate_ssd",
     "validate_ssv",
     "validate_ssp",
+    "validate_ssb",
     "binding_assignments",
     "load_parameter_sets",
     "find_parameter_set",
@@ -121,6 +128,9 @@ __all__ = [
     "apply_mapping",
     "ParameterMapping",
     "MappingEntry",
+    "SignalDictionary",
+    "SignalDictionaryReference",
+    "DictionaryEntry",
     "DEFAULT_SSD",
     "OSP_NS",
     "OMS_NS",

@@ -6,7 +6,7 @@ from typing import Dict, List, Optional, Tuple
 
 
 from cosim.errors import SSPError
-from cosim.ssp.model import Component, Connection, LinearTransformation, ParameterBinding, System
+from cosim.ssp.model import Component, Connection, LinearTransformation, ParameterBinding, SignalDictionary, System
 
 
 def _compose(first: Optional[LinearTransformation], then: Optional[LinearTransformation]) -> Optional[LinearTransformation]:
@@ -42,15 +42,34 @@ def flatten_system(system: System, origin: Optional[str] = None) -> System:
         fed from two sources.
     """
     components: List[Component] = []
-    edges = []  # (port a, port b, Connection); a port is ("C" or "S", element path, connector)
+    edges = []  # (port a, port b, Connection); a port is ("C", "S" or "D", element path, connector)
     kinds: Dict[Tuple[str, str, str], str] = {}
 
-    def walk(sys: System, path: str):
+    def walk(sys: System, path: str, scope: Dict[str, Tuple[str, SignalDictionary]]):
         here = path[:-1] if path else ""
+        # signal dictionaries: a name is looked up in this system first, then in the enclosing ones
+        scope = dict(scope)
+        for d in sys.signal_dictionaries:
+            scope[d.name] = (f"{here}:{d.name}", d)
+        dict_of: Dict[str, str] = {}  # reference name -> the dictionary's key
+        for r in sys.references:
+            if r.dictionary not in scope:
+                raise SSPError(f"signal dictionary reference {path + r.name!r} names the dictionary "
+                               f"{r.dictionary!r}, which neither system {sys.name!r} nor an enclosing one defines"
+                               + (f" (there are {', '.join(sorted(scope))})" if scope else ""), file=origin,
+                               element="ssd:SignalDictionaryReference", line=r.line)
+            key, d = scope[r.dictionary]
+            dict_of[r.name] = key
+            for c in r.connectors:
+                if d.loaded and d.entry(c.name) is None:
+                    raise SSPError(f"signal dictionary reference {path + r.name!r}: the dictionary {d.name!r} has "
+                                   f"no entry {c.name!r} (it has {', '.join(e.name for e in d.entries) or 'none'})",
+                                   file=origin, element="ssd:SignalDictionaryReference", line=r.line)
+                kinds[("D", key, c.name)] = "entry"
         for c in sys.connectors:
             kinds[("S", here, c.name)] = c.kind
         for sub in sys.systems:
-            walk(sub, path + sub.name + ".")
+            walk(sub, path + sub.name + ".", scope)
         for comp in sys.components:
             components.append(dataclasses.replace(comp, name=path + comp.name))
             for c in comp.connectors:
@@ -63,6 +82,12 @@ def flatten_system(system: System, origin: Optional[str] = None) -> System:
                 key = ("C", path + elem, conn)
             elif any(x.name == elem for x in sys.systems):
                 key = ("S", path + elem, conn)
+            elif elem in dict_of:  # every reference to the dictionary shares its entries
+                key = ("D", dict_of[elem], conn)
+                if key not in kinds:
+                    raise SSPError(f"connection {c.start} -> {c.end} in system {sys.name!r}: the signal dictionary "
+                                   f"reference {path + elem!r} declares no connector {conn!r}", file=origin,
+                                   element="ssd:Connection")
             else:
                 raise SSPError(f"connection {c.start} -> {c.end} in system {sys.name!r}: no element named {elem!r}",
                                file=origin, element="ssd:Connection")
@@ -76,7 +101,7 @@ def flatten_system(system: System, origin: Optional[str] = None) -> System:
         for c in sys.connections:
             edges.append((port(c.start_element, c.start_connector, c), port(c.end_element, c.end_connector, c), c))
 
-    walk(system, "")
+    walk(system, "", {})
     adjacent: Dict[Tuple[str, str, str], list] = {}
     for a, b, c in edges:
         adjacent.setdefault(a, []).append((b, c, True))

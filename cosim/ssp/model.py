@@ -230,6 +230,49 @@ class Component:
 
 
 @dataclass
+class DictionaryEntry:
+    """One ``ssb:DictionaryEntry``: a named signal of a signal dictionary, its type and unit."""
+
+    name: str
+    type: str = "Real"
+    unit: Optional[str] = None
+
+
+@dataclass
+class SignalDictionary:
+    """An ``ssd:SignalDictionary`` of a system: a ``.ssb`` of the package (``source``) or inline.
+
+    ``xml`` is the element as read, written back unchanged."""
+
+    name: str
+    source: Optional[str] = None
+    entries: List[DictionaryEntry] = field(default_factory=list)
+    #: False when the SSD was read without its package (the entries of a ``.ssb`` are unknown)
+    loaded: bool = True
+    xml: Optional[str] = None
+
+    def entry(self, name: str) -> Optional[DictionaryEntry]:
+        return next((e for e in self.entries if e.name == name), None)
+
+
+@dataclass
+class SignalDictionaryReference:
+    """An ``ssd:SignalDictionaryReference``: an element whose connectors are entries of a dictionary.
+
+    Connecting an output to one of its connectors writes that entry; connecting one of its
+    connectors to an input reads it. Every reference to the same dictionary (found by name
+    in this system, else in the enclosing ones) shares the entries: flattening joins them
+    into connections from the entry's one writer to each of its readers."""
+
+    name: str
+    dictionary: str
+    connectors: List[Connector] = field(default_factory=list)
+    description: Optional[str] = None
+    annotations: List[Annotation] = field(default_factory=list)
+    line: Optional[int] = None
+
+
+@dataclass
 class System:
     """An ``ssd:System``: components, nested systems, system connectors, connections, bindings.
 
@@ -247,6 +290,10 @@ class System:
     annotations: List[Annotation] = field(default_factory=list)
     #: nested ``ssd:System`` elements (before flattening)
     systems: List["System"] = field(default_factory=list)
+    #: ``ssd:SignalDictionaries`` of this system (before flattening)
+    signal_dictionaries: List[SignalDictionary] = field(default_factory=list)
+    #: ``ssd:SignalDictionaryReference`` elements (before flattening)
+    references: List[SignalDictionaryReference] = field(default_factory=list)
     #: after flattening: ``{"Sub.connector": [(component, variable, transformation)]}``, the component
     #: parameters a nested system's parameter connector feeds (a binding of it sets them)
     aliases: Dict[str, List[Tuple[str, str, Optional["LinearTransformation"]]]] = field(default_factory=dict)

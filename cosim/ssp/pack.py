@@ -131,6 +131,15 @@ def _referenced_members(structure: SystemStructure) -> List[Tuple[Optional[str],
             add(lambda: _binding_member(b, None), "system parameter set")
         if b.mapping is not None and b.mapping.source is not None:
             refs.append((b.mapping.source, "system parameter mapping"))
+
+    def dictionaries(system, path=""):
+        for d in system.signal_dictionaries:
+            if d.source is not None:
+                add(lambda: _normalize_member(d.source), f"signal dictionary {path + d.name!r}")
+        for sub in system.systems:
+            dictionaries(sub, path + sub.name + ".")
+
+    dictionaries(structure.nested_system or structure.system)
     return refs
 
 

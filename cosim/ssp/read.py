@@ -12,6 +12,7 @@ from cosim.errors import SSPError
 from cosim.ssp.flatten import flatten_system
 from cosim.ssp.mapping import _read_mapping_element, apply_mapping
 from cosim.ssp.model import (
+    DictionaryEntry, SignalDictionary, SignalDictionaryReference,
     Annotation, Unit, Component, Connection, Connector, DefaultExperiment, LinearTransformation, Parameter,
     ParameterBinding, ParameterSet, System, SystemStructure
 )
@@ -228,7 +229,7 @@ def _structure_from_element(root: etree._Element, origin: str, package: Optional
     if sys_el is None:
         raise SSPError("no ssd:System element", file=origin)
     system = _read_system(sys_el, origin, package)
-    nested = system if system.systems else None
+    nested = system if system.systems or system.references or system.signal_dictionaries else None
     if nested is not None or any(c.kind == "parameter" for c in system.connectors):
         system = flatten_system(system, origin)  # also resolves system parameter connectors into aliases
 
@@ -259,8 +260,15 @@ def _read_system(sys_el: etree._Element, origin: str, package: Optional[SSPPacka
                 system.systems.append(_read_system(e, origin, package))
                 continue
             if e.tag == _q("ssd", "SignalDictionaryReference"):
-                raise SSPError("signal dictionaries are not supported", file=origin,
-                               element="ssd:SignalDictionaryReference", line=e.sourceline)
+                name = _name(e, origin, "a signal dictionary reference")
+                dictionary = e.get("dictionary")
+                if not dictionary:
+                    raise SSPError(f"signal dictionary reference {name!r} names no dictionary", file=origin,
+                                   element="ssd:SignalDictionaryReference", line=e.sourceline)
+                system.references.append(SignalDictionaryReference(
+                    name, dictionary, _read_connectors(e, origin), e.get("description"),
+                    _read_annotations(e, "ssd"), e.sourceline))
+                continue
             if e.tag != _q("ssd", "Component"):
                 continue
             comp = Component(name=_name(e, origin, "a component"), source=e.get("source"),
@@ -273,7 +281,8 @@ def _read_system(sys_el: etree._Element, origin: str, package: Optional[SSPPacka
             comp.parameter_bindings = _read_bindings(e, origin, package, comp.source)
             comp.annotations = _read_annotations(e, "ssd")
             system.components.append(comp)
-    names = [c.name for c in system.components] + [s.name for s in system.systems]
+    names = [c.name for c in system.components] + [s.name for s in system.systems] + \
+        [r.name for r in system.references]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise SSPError(f"element names must be unique within a system; duplicated in {system.name!r}: {dupes}",
@@ -298,7 +307,58 @@ def _read_system(sys_el: etree._Element, origin: str, package: Optional[SSPPacka
                                element="ssd:Connection", line=c.sourceline)
         conn.annotations = _read_annotations(c, "ssd")
         system.connections.append(conn)
-    if sys_el.find("ssd:SignalDictionaries", NS) is not None:
-        raise SSPError("signal dictionaries are not supported", file=origin, element="ssd:SignalDictionaries")
+    for d in sys_el.findall("ssd:SignalDictionaries/ssd:SignalDictionary", NS):
+        system.signal_dictionaries.append(_read_signal_dictionary(d, origin, package))
+    dnames = [d.name for d in system.signal_dictionaries]
+    if len(set(dnames)) != len(dnames):
+        raise SSPError(f"signal dictionary names must be unique within a system; duplicated in {system.name!r}: "
+                       f"{sorted({n for n in dnames if dnames.count(n) > 1})}", file=origin,
+                       element="ssd:SignalDictionaries")
     system.annotations = _read_annotations(sys_el, "ssd")
     return system
+
+
+SIGNAL_DICTIONARY_MIME_TYPE = "application/x-ssp-signal-dictionary"
+
+
+def _read_signal_dictionary(el: etree._Element, origin: str, package: Optional[SSPPackage]) -> SignalDictionary:
+    """``ssd:SignalDictionary``: its entries from the ``.ssb`` it names, or from its inline ``ssb:SignalDictionary``."""
+    name = _name(el, origin, "a signal dictionary")
+    mime = el.get("type", SIGNAL_DICTIONARY_MIME_TYPE)
+    if mime != SIGNAL_DICTIONARY_MIME_TYPE:
+        raise SSPError(f"signal dictionary {name!r} has type {mime!r}; only {SIGNAL_DICTIONARY_MIME_TYPE} is "
+                       "supported", file=origin, element="ssd:SignalDictionary", line=el.sourceline)
+    d = SignalDictionary(name=name, source=el.get("source") or None,
+                         xml=etree.tostring(el, encoding="unicode", with_tail=False))
+    inline = el.find("ssb:SignalDictionary", NS)
+    if d.source is not None and inline is not None:
+        raise SSPError(f"signal dictionary {name!r} has both a source and inline content", file=origin,
+                       element="ssd:SignalDictionary", line=el.sourceline)
+    if inline is not None:
+        root, where = inline, f"{origin} (inline signal dictionary {name!r})"
+    elif d.source is not None:
+        if package is None:
+            d.loaded = False
+            return d
+        try:
+            data = package.read_bytes(d.source)
+        except SSPError as e:
+            raise SSPError(f"signal dictionary {name!r}: {e}", file=origin, element="ssd:SignalDictionary",
+                           line=el.sourceline) from None
+        where = package.describe(d.source)
+        root = _parse_xml(data, where)
+        if root.tag != _q("ssb", "SignalDictionary"):
+            raise SSPError(f"not a signal dictionary (root element {_pretty_tag(root.tag)})", file=where)
+    else:
+        raise SSPError(f"signal dictionary {name!r} has neither a source nor inline content", file=origin,
+                       element="ssd:SignalDictionary", line=el.sourceline)
+    for e in root.findall("ssb:DictionaryEntry", NS):
+        entry = DictionaryEntry(_name(e, where, "a dictionary entry"))
+        for t in VALUE_TYPES:
+            te = e.find(f"ssc:{t}", NS)
+            if te is not None:
+                entry.type = t
+                entry.unit = (te.get("unit") or None) if t == "Real" else None
+                break
+        d.entries.append(entry)
+    return d

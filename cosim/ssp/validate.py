@@ -115,8 +115,17 @@ def validate_ssv(source: Union[str, os.PathLike, bytes], origin: Optional[str] =
     return _validate(data, "SystemStructureParameterValues.xsd", origin)
 
 
+def validate_ssb(source: Union[str, os.PathLike, bytes], origin: Optional[str] = None) -> List[str]:
+    """Validate an ``.ssb`` against ``SystemStructureSignalDictionary.xsd``; returns problems."""
+    if isinstance(source, (bytes, bytearray)):
+        data, origin = bytes(source), origin or "<ssb>"
+    else:
+        data, origin = Path(source).read_bytes(), origin or str(source)
+    return _validate(data, "SystemStructureSignalDictionary.xsd", origin)
+
+
 def validate_ssp(path: Union[str, os.PathLike]) -> List[str]:
-    """Validate a whole package: every root ``.ssd`` and ``.ssv`` against the XSDs, plus references.
+    """Validate a whole package: every root ``.ssd``, every ``.ssv`` and ``.ssb`` against the XSDs, plus references.
 
     Beyond the schemas it checks that component and binding sources exist in the
     package and that connections name existing elements and declared connectors.
@@ -163,6 +172,8 @@ def validate_ssp(path: Union[str, os.PathLike]) -> List[str]:
     for m in members:
         if m.endswith(".ssv"):
             problems += validate_ssv(package.read_bytes(m), package.describe(m))
+        elif m.endswith(".ssb"):
+            problems += validate_ssb(package.read_bytes(m), package.describe(m))
     return problems
 
 

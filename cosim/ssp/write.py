@@ -143,7 +143,7 @@ def _system_element(parent: etree._Element, s: System) -> etree._Element:
     _set_opt(se, "description", s.description)
     _write_connectors(se, s.connectors)
     _write_bindings(se, s.parameter_bindings)
-    if s.components or s.systems:
+    if s.components or s.systems or s.references:
         ee = etree.SubElement(se, _q("ssd", "Elements"))
         for sub in s.systems:
             _system_element(ee, sub)
@@ -158,6 +158,11 @@ def _system_element(parent: etree._Element, s: System) -> etree._Element:
             _write_connectors(ce, c.connectors)
             _write_bindings(ce, c.parameter_bindings)
             _write_annotations(ce, "ssd", c.annotations)
+        for r in s.references:
+            re_ = etree.SubElement(ee, _q("ssd", "SignalDictionaryReference"), name=r.name, dictionary=r.dictionary)
+            _set_opt(re_, "description", r.description)
+            _write_connectors(re_, r.connectors)
+            _write_annotations(re_, "ssd", r.annotations)
     if s.connections:
         cse = etree.SubElement(se, _q("ssd", "Connections"))
         for c in s.connections:
@@ -175,18 +180,41 @@ def _system_element(parent: etree._Element, s: System) -> etree._Element:
                 etree.SubElement(e, _q("ssc", "LinearTransformation"),
                                  factor=_fmt_real(c.transformation.factor), offset=_fmt_real(c.transformation.offset))
             _write_annotations(e, "ssd", c.annotations)
+    if s.signal_dictionaries:
+        de = etree.SubElement(se, _q("ssd", "SignalDictionaries"))
+        for d in s.signal_dictionaries:
+            if d.xml:  # as read
+                de.append(etree.fromstring(d.xml))
+                continue
+            el = etree.SubElement(de, _q("ssd", "SignalDictionary"), name=d.name)
+            if d.source is not None:
+                el.set("source", d.source)
+                continue
+            inline = etree.SubElement(el, _q("ssb", "SignalDictionary"), version="1.0")
+            for entry in d.entries:
+                ee_ = etree.SubElement(inline, _q("ssb", "DictionaryEntry"), name=entry.name)
+                te = etree.SubElement(ee_, _q("ssc", entry.type))
+                if entry.unit:
+                    te.set("unit", entry.unit)
     _write_annotations(se, "ssd", s.annotations)
     return se
 
 
+def _has_dictionaries(s: System) -> bool:
+    return bool(s.signal_dictionaries) or any(_has_dictionaries(sub) for sub in s.systems)
+
+
 def _structure_element(structure: SystemStructure) -> etree._Element:
-    root = etree.Element(_q("ssd", "SystemStructureDescription"),
-                         nsmap={"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"]})
+    top = structure.nested_system or structure.system
+    nsmap = {"ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"]}
+    if _has_dictionaries(top):
+        nsmap["ssb"] = NS["ssb"]
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=nsmap)
     root.set("version", structure.version or "1.0")
     root.set("name", structure.name)
     _set_opt(root, "description", structure.description)
     _set_opt(root, "generationTool", structure.generation_tool)
-    _system_element(root, structure.nested_system or structure.system)
+    _system_element(root, top)
     _write_units(root, "ssd", structure.units)
     de = structure.default_experiment
     if de is not None:

@@ -207,7 +207,7 @@ class TestPacking:
 class TestUnsupported:
     @pytest.mark.parametrize("inner, element", [
         pytest.param('<ssd:Elements><ssd:SignalDictionaryReference name="d" dictionary="x"/></ssd:Elements>',
-                     "ssd:SignalDictionaryReference", id="signal-dictionary"),
+                     "ssd:SignalDictionaryReference", id="unknown-signal-dictionary"),
         pytest.param('<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterMapping type="text/csv" '
                      'source="m.csv"/></ssd:ParameterBinding></ssd:ParameterBindings>', "ssd:ParameterMapping",
                      id="parameter-mapping-of-another-type"),
