@@ -17,7 +17,8 @@ from __future__ import annotations
 from cosim.errors import CosimError
 from cosim.fmi.fmi2 import FMUInstance
 
-__all__ = ["master_view", "create_instance", "create_model_exchange_instance", "refuse_out_of_process"]
+__all__ = ["master_view", "create_instance", "create_model_exchange_instance", "refuse_out_of_process",
+           "why_not_carried"]
 
 
 def master_view(component: str, source: str, md):
@@ -40,6 +41,14 @@ def master_view(component: str, source: str, md):
     from cosim.fmi.fmi3 import flat_model_description
 
     return flat_model_description(component, md)
+
+
+def why_not_carried(md, name: str):
+    """Why the FMU of ``md`` (a description from :func:`master_view`) has ``name`` but the master's view does not:
+    a sentence to follow the variable's name (an FMI 3.0 Binary variable, "is a Binary variable, and Binary
+    variables are not carried by this master ..."), or None if the FMU has no such variable either."""
+    why = getattr(md, "why_not_carried", None)
+    return why(name) if why is not None else None
 
 
 def _fmi3_refusal(name: str) -> str:

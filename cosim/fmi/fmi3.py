@@ -12,9 +12,12 @@ co-simulation FMU is brought to it by two pieces:
   ``leg.force[1]`` .. ``leg.force[6]``, a 3 x 3 ``payload.inertia`` becomes
   ``payload.inertia[1,1]`` .. ``payload.inertia[3,3]``); the value references are
   flat element indices 0 .. n-1. Types map
-  Float64/Float32 to Real, Int8 .. Int32 and Enumeration to Integer, Boolean and
-  String to themselves; causality, variability, initial, start values (per
-  element), units (the FMU's ``UnitDefinitions`` and declared types) are kept.
+  Float64/Float32 to Real, every integer type (Int8 .. Int64, UInt8 .. UInt64) and
+  Enumeration to Integer, Boolean and String to themselves; causality, variability,
+  initial, start values (per element), units (the FMU's ``UnitDefinitions`` and
+  declared types) are kept. Binary variables are left out of the view (the master has
+  no Binary type) and listed in its ``not_carried``, so that a connection, a parameter
+  binding or a start value naming one is refused with that reason, not as unknown.
 - :class:`FMI3Instance` is an :class:`cosim.fmi.fmi2.FMUInstance` whose
   ``functions`` dict holds callables with the signatures of FMI 2.0's raw ctypes
   functions (``fmi2SetReal``, ``fmi2GetReal``, ``fmi2DoStep``, Integer, Boolean,
@@ -24,6 +27,18 @@ co-simulation FMU is brought to it by two pieces:
   ``native_pointers = False`` tells a compiled stepping kernel that these are
   Python callables, not C function pointers (it must use the Python loop).
 
+The master's Integer is FMI 2.0's fmi2Integer, 32 bits signed; the adapter converts
+exactly between it and each FMI 3.0 integer type, with the FMI 3.0 function of that type
+(``fmi3GetUInt64`` with ``uint64_t`` values, ...) and range checks both ways: a value
+set that the variable's type cannot hold (-1 for a UInt32) is refused before the FMU
+is called, and a value got that an int32 cannot hold (a UInt32 of 3000000000, an Int64
+of 2**40) is refused where it is read; either is fmi2Error, with a log line naming the
+component, the variable, the value and the range, and the master's
+:class:`~cosim.errors.FMICallError` names the FMI 3.0 function (``fmi3GetUInt32``) and
+the simulated time. A start value in the model description outside int32 (or outside
+its own type) is refused at set-up. Float32 values are rounded to the nearest float32
+when set and exact when got.
+
 FMI 3.0 sets an array whole, so the adapter keeps a shadow copy of what was set (every
 input and parameter element, from the start values on): setting one element sets its
 array with the others unchanged. The instance's ``lifecycle`` and the errors of its
@@ -31,10 +46,9 @@ own calls name the FMI 3.0 functions; the master's stepping loops name the FMI 2
 call they made (``fmi2DoStep``), and the FMU's log line the FMI 3.0 one.
 
 Not supported, refused at set-up with a message naming the component and the
-variable: clocks and clocked variables, Binary, Int64/UInt32/UInt64 (they do not fit
-an FMI 2.0 Integer), String arrays, and structural parameters other than array
-dimensions (those, fixed or tunable, keep their start value, since configuration mode
-is never entered, and are not exposed).
+variable: clocks and clocked variables, String arrays, and structural parameters other
+than array dimensions (those, fixed or tunable, keep their start value, since
+configuration mode is never entered, and are not exposed).
 FMUs that need event mode are run without it (``eventModeUsed = false``); an FMU that
 asks to terminate in ``fmi3DoStep`` ends the run with fmi2Discard and a log line.
 
@@ -69,10 +83,13 @@ class UnsupportedFMI3Error(CosimError):
 _TYPES = {
     "Float64": ("Real", np.float64, "Float64"),
     "Float32": ("Real", np.float32, "Float32"),
+    "Int64": ("Integer", np.int64, "Int64"),
     "Int32": ("Integer", np.int32, "Int32"),
     "Int16": ("Integer", np.int16, "Int16"),
-    "UInt16": ("Integer", np.uint16, "UInt16"),
     "Int8": ("Integer", np.int8, "Int8"),
+    "UInt64": ("Integer", np.uint64, "UInt64"),
+    "UInt32": ("Integer", np.uint32, "UInt32"),
+    "UInt16": ("Integer", np.uint16, "UInt16"),
     "UInt8": ("Integer", np.uint8, "UInt8"),
     "Enumeration": ("Integer", np.int64, "Int64"),
     "Boolean": ("Boolean", np.bool_, "Boolean"),
@@ -81,7 +98,16 @@ _TYPES = {
 #: what the master's FMI 2.0 calls carry: fmi2Real is double, fmi2Integer and fmi2Boolean are int
 _FMI2_DTYPE = {"Real": np.float64, "Integer": np.int32, "Boolean": np.int32}
 _FMI2_CTYPE = {"Real": c_double, "Integer": c_int, "Boolean": c_int}
-#: the FMI 3.0 function behind each FMI 2.0 call the master makes (for the lifecycle record and errors)
+#: the range of the master's Integer: fmi2Integer, a 32-bit signed C int
+INT32_RANGE = (-2 ** 31, 2 ** 31 - 1)
+#: FMI 3.0 integer type -> the range of its C type (Enumeration is accessed as Int64)
+_RANGES = {t: (int(np.iinfo(dt).min), int(np.iinfo(dt).max)) for t, (t2, dt, _) in _TYPES.items() if t2 == "Integer"}
+#: the FMI 3.0 integer types whose values the master's Integer may not hold, and those that may not hold its values
+_WIDER = frozenset(t for t, (lo, hi) in _RANGES.items() if lo < INT32_RANGE[0] or hi > INT32_RANGE[1])
+_NARROWER = frozenset(t for t, (lo, hi) in _RANGES.items() if lo > INT32_RANGE[0] or hi < INT32_RANGE[1])
+_INT32_WHY = f"it is 32-bit signed, as FMI 2.0's fmi2Integer ({INT32_RANGE[0]} .. {INT32_RANGE[1]})"
+#: the FMI 3.0 function behind each FMI 2.0 call the master makes (for the lifecycle record and errors); a
+#: value call names the function of the variable's own type where it failed (FMI3Instance.fmi_name)
 _FMI3_NAMES = {
     "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
     "fmi2ExitInitializationMode": "fmi3ExitInitializationMode",
@@ -91,12 +117,12 @@ _FMI3_NAMES = {
        for t2, t3 in (("Real", "Float64"), ("Integer", "Int32"), ("Boolean", "Boolean"), ("String", "String"))},
 }
 _REFUSED = {
-    "Binary": "Binary variables are not supported",
     "Clock": "clocks are not supported",
-    "Int64": "Int64 does not fit an FMI 2.0 Integer (32 bits); not supported",
-    "UInt64": "UInt64 does not fit an FMI 2.0 Integer (32 bits); not supported",
-    "UInt32": "UInt32 does not fit an FMI 2.0 Integer (32 bits, signed); not supported",
 }
+#: why a Binary variable is left out of the flat view (and anything naming it is refused)
+BINARY_NOT_CARRIED = ("is a Binary variable, and Binary variables are not carried by this master (FMI 2.0, as "
+                      "the master sees components, has no Binary type): it is left out of the component's "
+                      "variables and cannot be connected, bound or given a value")
 
 
 @define(eq=False)
@@ -123,6 +149,15 @@ class FlatModelDescription(ModelDescription):
     fmi3: Any = None
     fmi3_variables: List[_Var3] = field(factory=list)
     flat: List[Tuple[int, int]] = field(factory=list)
+    #: variables of the FMU left out of the view, ``{name: why}`` (Binary ones), for the master's messages
+    not_carried: Dict[str, str] = field(factory=dict)
+
+    def why_not_carried(self, name: str) -> Optional[str]:
+        """Why ``name`` (a variable, or ``name[i]`` of an array) is not in the view, or None if it is not left out."""
+        why = self.not_carried.get(name)
+        if why is None and name.endswith("]") and "[" in name:
+            why = self.not_carried.get(name[:name.index("[")])
+        return why
 
 
 def _element_names(name: str, shape: Tuple[int, ...]) -> List[str]:
@@ -147,6 +182,9 @@ def _start_tokens(v, count: int) -> List[Optional[str]]:
 def flat_model_description(component: str, md) -> FlatModelDescription:
     """The FMI 2.0 view of an FMI 3.0 co-simulation model description (see the module docstring).
 
+    Binary variables (and their aliases) are left out of the view and listed in its
+    ``not_carried``.
+
     Raises
     ------
     UnsupportedFMI3Error
@@ -163,6 +201,7 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
     by_vr: Dict[int, int] = {}
     offsets: Dict[str, int] = {}
     aliases = []
+    not_carried: Dict[str, str] = {}
     for v in md.modelVariables:
         if v.causality == "independent":
             continue
@@ -170,6 +209,9 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
             aliases.append(v)
             continue
         where = f"component {component!r}: variable {v.name!r} (value reference {v.valueReference}, {v.type})"
+        if v.type == "Binary":
+            not_carried[v.name] = BINARY_NOT_CARRIED
+            continue
         if v.causality == "structuralParameter":
             if v.valueReference in dimension_vrs:
                 # the dimension of an array, fixed at its start value: configuration mode is never entered,
@@ -196,6 +238,8 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
             starts = _start_tokens(v, count)
         except CosimError as e:
             raise CosimError(f"component {component!r}: {e}") from None
+        if fmi2_type == "Integer":
+            _check_integer_starts(where, v.type, starts)
         var3 = _Var3(v, v.type, fmi2_type, shape, count, len(flat))
         if dtype is not None:
             var3.offset = offsets.get(v.type, 0)
@@ -218,6 +262,8 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
     for a in aliases:  # FMI 2.0 aliases: the same value references under another name
         i = by_vr.get(a.alias.valueReference)
         if i is None:
+            if a.alias.name in not_carried:
+                not_carried[a.name] = not_carried[a.alias.name]
             continue
         base = var3s[i]
         for e, name in enumerate(_element_names(a.name, base.shape)):
@@ -258,8 +304,27 @@ def flat_model_description(component: str, md) -> FlatModelDescription:
         initialUnknowns=unknowns(md.initialUnknowns),
         numberOfEventIndicators=int(md.numberOfEventIndicators or 0),
         unitDefinitions=md.unitDefinitions, typeDefinitions=md.typeDefinitions, modelVariables=variables,
-        fmi3=md, fmi3_variables=var3s, flat=flat)
+        fmi3=md, fmi3_variables=var3s, flat=flat, not_carried=not_carried)
     return flat_md
+
+
+def _check_integer_starts(where: str, fmi3_type: str, starts: List[Optional[str]]) -> None:
+    """Refuse a start value its FMI 3.0 type cannot hold, or one the master's Integer (int32) cannot."""
+    lo, hi = _RANGES[fmi3_type]
+    for e, token in enumerate(starts):
+        if token is None:
+            continue
+        try:
+            value = int(token)
+        except ValueError:
+            raise UnsupportedFMI3Error(f"{where}: start value {token!r} is not an integer") from None
+        element = f" (element {e + 1})" if len(starts) > 1 else ""
+        if not lo <= value <= hi:
+            raise UnsupportedFMI3Error(f"{where}: start value {value}{element} is outside the range of "
+                                       f"{fmi3_type} ({lo} .. {hi})")
+        if not INT32_RANGE[0] <= value <= INT32_RANGE[1]:
+            raise UnsupportedFMI3Error(f"{where}: start value {value}{element} does not fit the master's Integer: "
+                                       f"{_INT32_WHY}; use an FMU whose start value fits")
 
 
 # --------------------------------------------------------------------------- the instance
@@ -270,14 +335,17 @@ def _address(p) -> int:
 class _Plan:
     """How one (value references, type) request of the master maps to FMI 3.0 calls."""
 
-    __slots__ = ("groups", "direct", "view")
+    __slots__ = ("groups", "direct", "view", "refs")
 
     def __init__(self):
         #: per FMI 3.0 type: (function, vr3 array, nvr, buffer, its pointer, n values, FMI 3.0 type,
-        #: shadow index of each buffer element, request positions, their buffer positions)
+        #: shadow index of each buffer element, request positions, their buffer positions, the function's name,
+        #: the range to check the values against or None)
         self.groups = []
-        self.direct = None  # (function, vr3 array, nvr, n values) when the caller's buffer can go straight through
+        #: (function, vr3 array, nvr, n values, the function's name) when the caller's buffer can go straight through
+        self.direct = None
         self.view = None  # the caller's buffer as a numpy array
+        self.refs = ()  # the flat value references of the request
 
 
 class FMI3Instance(FMUInstance):
@@ -304,6 +372,8 @@ class FMI3Instance(FMUInstance):
         self._strings: Dict[int, bytes] = {}
         self._step_flags = (c_bool(), c_bool(), c_bool(), c_double())
         self._step_refs = tuple(byref(x) for x in self._step_flags)
+        #: the FMI 3.0 function of the last failed value call, per FMI 2.0 entry (fmi2GetInteger: fmi3GetUInt64)
+        self._failed_as: Dict[str, str] = {}
         self._reset_shadow()
 
     def __repr__(self) -> str:
@@ -366,17 +436,14 @@ class FMI3Instance(FMUInstance):
         self.lifecycle.append("fmi3InstantiateCoSimulation")
         self.state = INSTANTIATED
 
-    #: the FMI 3.0 function behind each FMI 2.0-shaped entry of ``functions`` (for messages)
-    FMI3_NAMES = {"fmi2SetupExperiment": "fmi3EnterInitializationMode",
-                  "fmi2EnterInitializationMode": "fmi3EnterInitializationMode",
-                  "fmi2ExitInitializationMode": "fmi3ExitInitializationMode", "fmi2Terminate": "fmi3Terminate",
-                  "fmi2Reset": "fmi3Reset", "fmi2FreeInstance": "fmi3FreeInstance", "fmi2DoStep": "fmi3DoStep",
-                  "fmi2GetReal": "fmi3GetFloat64", "fmi2SetReal": "fmi3SetFloat64", "fmi2GetInteger": "fmi3GetInt32",
-                  "fmi2SetInteger": "fmi3SetInt32", "fmi2GetBoolean": "fmi3GetBoolean",
-                  "fmi2SetBoolean": "fmi3SetBoolean", "fmi2GetString": "fmi3GetString", "fmi2SetString": "fmi3SetString"}
+    #: the FMI 3.0 function behind each FMI 2.0-shaped entry of ``functions`` (for messages); a value call
+    #: that failed is named by the function of the type it failed on (:meth:`fmi_name`)
+    FMI3_NAMES = {**_FMI3_NAMES, "fmi2SetupExperiment": "fmi3EnterInitializationMode"}
 
     def fmi_name(self, function: str) -> str:
-        return self.FMI3_NAMES.get(function, function)
+        """The FMI 3.0 function behind an entry of ``functions``: for a value call that failed, the one of the
+        variable's type that failed or was refused (``fmi2GetInteger``: ``fmi3GetUInt32``)."""
+        return self._failed_as.get(function) or self.FMI3_NAMES.get(function, function)
 
     def asks_to_terminate(self) -> bool:
         """``terminateSimulation`` of the last ``fmi3DoStep`` (which the adapter reported as a discard)."""
@@ -449,6 +516,7 @@ class FMI3Instance(FMUInstance):
                 return self._refuse_request(fn, f"value reference {r} is {v.name}, a {v.type}, not a {t}")
             touched[i] = None
         plan = _Plan()
+        plan.refs = refs
         plan.view = np.ctypeslib.as_array((_FMI2_CTYPE[t] * max(n, 1)).from_address(_address(values)))[:n] \
             if n else np.zeros(0, dtype=_FMI2_DTYPE[t])
         by_type: Dict[str, List[int]] = {}
@@ -459,7 +527,8 @@ class FMI3Instance(FMUInstance):
         if (len(by_type) == 1 and list(refs) == expected
                 and np.dtype(_TYPES[whole[0].fmi3_type][1]) == np.dtype(_FMI2_DTYPE[t])):
             vr3 = (c_uint * len(whole))(*[v.variable.valueReference for v in whole])
-            plan.direct = (self.fmi3[f"fmi3{op}{_TYPES[whole[0].fmi3_type][2]}"], vr3, len(whole), n)
+            name3 = f"fmi3{op}{_TYPES[whole[0].fmi3_type][2]}"
+            plan.direct = (self.fmi3[name3], vr3, len(whole), n, name3)
         for t3, idx in by_type.items():
             vs = [self._var3[i] for i in idx]
             if op == "Set":  # whole arrays, in the order of the shadow buffer
@@ -473,8 +542,13 @@ class FMI3Instance(FMUInstance):
             req_k = [k for k, r in enumerate(refs) if self._var3[self._flat[r][0]].fmi3_type == t3]
             in_buf = np.array([pos[refs[k]] for k in req_k], dtype=np.intp)
             ptr = buf.ctypes.data_as(POINTER(np.ctypeslib.as_ctypes_type(buf.dtype)))
-            plan.groups.append((self.fmi3[f"fmi3{op}{_TYPES[t3][2]}"], vr3, len(vs), buf, ptr, len(buf), t3,
-                                shadow_idx, np.array(req_k, dtype=np.intp), in_buf))
+            name3 = f"fmi3{op}{_TYPES[t3][2]}"
+            # what the master's Integer cannot hold (a get) and what the FMU's type cannot (a set)
+            bounds = None
+            if t == "Integer" and t3 in (_WIDER if op == "Get" else _NARROWER):
+                bounds = INT32_RANGE if op == "Get" else _RANGES[t3]
+            plan.groups.append((self.fmi3[name3], vr3, len(vs), buf, ptr, len(buf), t3,
+                                shadow_idx, np.array(req_k, dtype=np.intp), in_buf, name3, bounds))
         self._plans[key] = plan
         return plan
 
@@ -491,24 +565,48 @@ class FMI3Instance(FMUInstance):
             fast[(id(vr), n, id(values))] = (plan, vr, values)
         return plan
 
+    def _out_of_range(self, name3: str, plan: _Plan, req_k, x, bounds, t3: str, op: str) -> int:
+        """Refuse a value that does not fit (fmi2Error with a log line naming the variable and the value)."""
+        j = next(j for j, value in enumerate(x.tolist()) if not bounds[0] <= value <= bounds[1])
+        value = x.tolist()[j]
+        name = self.model_description.modelVariables[plan.refs[int(req_k[j])]].name
+        if op == "Get":
+            text = (f"component {self.name!r}: variable {name!r} ({t3}) has the value {value}, which the master's "
+                    f"Integer cannot hold: {_INT32_WHY}; keep it in that range through the FMU's inputs and "
+                    "parameters")
+        else:
+            text = (f"component {self.name!r}: variable {name!r} ({t3}) cannot hold the value {value}: {t3} holds "
+                    f"{bounds[0]} .. {bounds[1]}; nothing was set (the FMU was not called)")
+        return self._refuse_request(name3, text)
+
     def _getter(self, t: str):
         inst = self.component
         fast: Dict = {}
+        fn = f"fmi2Get{t}"
 
         def get(_c, vr, n, values):
             plan = self._lookup(fast, "Get", t, vr, n, values)
             if isinstance(plan, int):
+                self._failed_as.pop(fn, None)
                 return plan
             if plan.direct is not None:
-                f, vr3, nvr, nv = plan.direct
-                return f(inst, vr3, nvr, values, nv)
+                f, vr3, nvr, nv, name3 = plan.direct
+                s = f(inst, vr3, nvr, values, nv)
+                if s > 1:
+                    self._failed_as[fn] = name3
+                return s
             worst = 0
-            for f, vr3, nvr, buf, ptr, nv, _t3, _sidx, req_k, in_buf in plan.groups:
+            for f, vr3, nvr, buf, ptr, nv, t3, _sidx, req_k, in_buf, name3, bounds in plan.groups:
                 s = f(inst, vr3, nvr, ptr, nv)
                 if s > 1:
+                    self._failed_as[fn] = name3
                     return s
                 worst = max(worst, s)
-                plan.view[req_k] = buf[in_buf]
+                x = buf[in_buf]
+                if bounds is not None and (x.min() < bounds[0] or x.max() > bounds[1]):
+                    self._failed_as[fn] = name3
+                    return self._out_of_range(name3, plan, req_k, x, bounds, t3, "Get")
+                plan.view[req_k] = x
             return worst
 
         return get
@@ -516,28 +614,36 @@ class FMI3Instance(FMUInstance):
     def _setter(self, t: str):
         inst = self.component
         fast: Dict = {}
+        fn = f"fmi2Set{t}"
 
         def set_(_c, vr, n, values):
             plan = self._lookup(fast, "Set", t, vr, n, values)
             if isinstance(plan, int):
+                self._failed_as.pop(fn, None)
                 return plan
             if plan.direct is not None:  # whole arrays in order: the caller's buffer goes to the FMU as it is
-                f, vr3, nvr, nv = plan.direct
+                f, vr3, nvr, nv, name3 = plan.direct
                 s = f(inst, vr3, nvr, values, nv)
                 if s <= 1:
-                    _f, _v, _n, _b, _p, _nv, t3, sidx, req_k, in_buf = plan.groups[0]
+                    _f, _v, _n, _b, _p, _nv, t3, sidx, req_k, in_buf, _name3, _bounds = plan.groups[0]
                     self._shadow[t3][sidx[in_buf]] = plan.view[req_k]
+                else:
+                    self._failed_as[fn] = name3
                 return s
             worst = 0
-            for f, vr3, nvr, buf, ptr, nv, t3, sidx, req_k, in_buf in plan.groups:
+            for f, vr3, nvr, buf, ptr, nv, t3, sidx, req_k, in_buf, name3, bounds in plan.groups:
+                x = plan.view[req_k]
+                if bounds is not None and (x.min() < bounds[0] or x.max() > bounds[1]):
+                    self._failed_as[fn] = name3  # refused before the FMU is called, its shadow unchanged
+                    return self._out_of_range(name3, plan, req_k, x, bounds, t3, "Set")
                 shadow = self._shadow[t3]
                 before = shadow[sidx]
-                x = plan.view[req_k]
                 shadow[sidx[in_buf]] = (x != 0) if t == "Boolean" else x
                 np.take(shadow, sidx, out=buf)
                 s = f(inst, vr3, nvr, ptr, nv)
                 if s > 1:
                     shadow[sidx] = before
+                    self._failed_as[fn] = name3
                     return s
                 worst = max(worst, s)
             return worst
@@ -562,7 +668,7 @@ class FMI3Instance(FMUInstance):
     def call(self, function: str, *args, time: Optional[float] = None, step_index: Optional[int] = None) -> int:
         """As :meth:`FMUInstance.call`; the lifecycle and errors name the FMI 3.0 function that was called."""
         status = self.functions[function](self.component, *args)
-        name = _FMI3_NAMES.get(function, function)
+        name = self.fmi_name(function) if status > 1 else _FMI3_NAMES.get(function, function)
         if function not in _VALUE_FUNCTIONS and function != "fmi2SetupExperiment":  # that one calls nothing
             self.lifecycle.append(name)
         if status > 1:

@@ -18,11 +18,12 @@ mode as in FMI 2.0; ``fmi3CompletedIntegratorStep`` is called only if the FMU sa
 ``needsCompletedIntegratorStep="true"`` (FMI 3.0's default is false); the FMU is
 instantiated with ``fmi3InstantiateModelExchange`` (logging on, not visible).
 
-Not supported, refused at set-up naming the component and the variable (as for FMI 3.0
-co-simulation, :mod:`cosim.fmi.fmi3`): clocks and clocked variables, Binary, 64-bit and
-UInt32 integers, String arrays, structural parameters other than fixed array
-dimensions. Refused while running, as for FMI 2.0: ``terminateSimulation`` and
-``fmi3Discard`` from the derivatives or event indicators.
+Variables as for FMI 3.0 co-simulation (:mod:`cosim.fmi.fmi3`): every integer type from Int8 to
+UInt64 is an Integer with its range checked both ways, Binary variables are left out. Not
+supported, refused at set-up naming the component and the variable: clocks and clocked
+variables, String arrays, structural parameters other than fixed array dimensions. Refused
+while running, as for FMI 2.0: ``terminateSimulation`` and ``fmi3Discard`` from the
+derivatives or event indicators.
 """
 from __future__ import annotations
 
@@ -86,6 +87,11 @@ class FMI3ModelExchangeInstance(ModelExchangeInstance, FMI3Instance):
 
     def _refuse(self, function: str, text: str, status: int = 3):
         super()._refuse(_fmi3_names(function), _fmi3_names(text), status)
+
+    def fmi_name(self, function: str) -> str:
+        """A value call that failed: the FMI 3.0 function of the type it failed on (``fmi3GetUInt32``); else as
+        :meth:`ModelExchangeInstance.fmi_name <cosim.fmi.fmi2_me.ModelExchangeInstance.fmi_name>`."""
+        return self._failed_as.get(function) or super().fmi_name(function)
 
     # ------------------------------------------------------------------ lifecycle
     def instantiate(self) -> None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Mapping, Optional, Sequence, Set, Tuple
 
 from cosim.errors import close_matches  # re-exported: it lived here before 0.3
+from cosim.fmi.components import why_not_carried
 from cosim.ssp import Connection, SystemStructure, Unit
 
 __all__ = [
@@ -157,6 +158,10 @@ def resolve_connections(structure: SystemStructure, model_descriptions: Mapping[
                             f"(components: {[c.name for c in system.components]})")
             return None
         v = variables[element].get(connector)
+        if v is None and why_not_carried(model_descriptions[element], connector):
+            problems.append(f"{where}: component {element!r}: variable {connector!r} "
+                            f"{why_not_carried(model_descriptions[element], connector)}")
+            return None
         if v is None:
             hint = close_matches(connector, variables[element])
             problems.append(f"{where}: component {element!r} has no variable {connector!r}"

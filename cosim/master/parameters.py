@@ -28,6 +28,7 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 from cosim.errors import close_matches
 from cosim.master.coupling import _fmu_unit, variable_unit
 from cosim.errors import ParameterBindingError
+from cosim.fmi.components import why_not_carried
 from cosim.ssp import ParameterAssignment, ParameterSet, SystemStructure, split_hierarchical_name
 
 __all__ = ["ResolvedValue", "resolve_values", "convert_value", "settable", "assignments_from_mapping",
@@ -253,6 +254,11 @@ def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, 
                 continue
             raise ParameterBindingError(message, variable=a.variable, close_matches=hint)
         v = variables[a.component].get(a.variable)
+        if v is None and why_not_carried(model_descriptions[a.component], a.variable):  # refused, strict or not
+            raise ParameterBindingError(
+                f"{a.origin}: component {a.component!r}: variable {a.variable!r} "
+                f"{why_not_carried(model_descriptions[a.component], a.variable)}.",
+                component=a.component, variable=a.variable)
         if v is None:
             message = f"{a.origin}: component {a.component!r} has no variable {a.variable!r}."
             hint = close_matches(a.variable, variables[a.component])

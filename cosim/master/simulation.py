@@ -109,7 +109,8 @@ from cosim.master.coupling import (
 from cosim.errors import close_matches
 from cosim.errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                           UnknownVariableError)
-from cosim.fmi.components import create_instance, create_model_exchange_instance, master_view, refuse_out_of_process
+from cosim.fmi.components import (create_instance, create_model_exchange_instance, master_view, refuse_out_of_process,
+                                  why_not_carried)
 from cosim.fmi.fmi2 import FATAL, STEPPING, FMUInstance, install_log_dispatcher
 from cosim.fmi.fmi2_me import component_settings
 from cosim.master.parameters import (assignments_from_mapping, assignments_from_sets, convert_value, resolve_values,
@@ -782,6 +783,9 @@ class Simulation(Wiring, Stepping):
                 return None, name
             raise UnknownVariableError(name, close_matches(name, self._all_names()))
         var = name[len(comp) + 1:]
+        if self._variable(comp, var) is None and why_not_carried(self.model_descriptions[comp], var):
+            raise UnknownVariableError(name, reason=f"component {comp!r}: variable {var!r} "
+                                                    f"{why_not_carried(self.model_descriptions[comp], var)}.")
         if self._variable(comp, var) is None:
             raise UnknownVariableError(name, close_matches(name, self._all_names()),
                                        reason=f"component {comp!r} has no variable {var!r}.")

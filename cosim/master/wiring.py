@@ -13,6 +13,7 @@ import numpy as np
 from cosim.errors import close_matches
 from cosim.master.coupling import Endpoint, Link, variable_unit
 from cosim.errors import ConnectionCheckError, SSPError, UnknownVariableError
+from cosim.fmi.components import why_not_carried
 from cosim.fmi.fmi2 import double_pointer, int_pointer, vr_array
 from cosim.master.recording import BusLayout
 
@@ -65,6 +66,10 @@ class Wiring:
                     continue
                 raise UnknownVariableError(name, close_matches(name, self._all_names()))
             v = self._variable(comp, name[len(comp) + 1:])
+            why = None if v is not None else why_not_carried(self.model_descriptions[comp], name[len(comp) + 1:])
+            if why:
+                raise UnknownVariableError(name, reason=f"component {comp!r}: variable {name[len(comp) + 1:]!r} "
+                                                        f"{why}; it cannot be recorded.")
             if v is None:
                 raise UnknownVariableError(name, close_matches(name, self._all_names()),
                                            reason=f"component {comp!r} has no variable {name[len(comp) + 1:]!r}.")

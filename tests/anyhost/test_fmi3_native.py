@@ -147,15 +147,13 @@ def _md_with(fmu, tmp_path, extra_xml):
 @pytest.mark.parametrize("xml,fragment", [
     ('<Clock name="tick" valueReference="900" causality="input" intervalVariability="triggered"/>',
      "variable 'tick' (value reference 900, Clock): clocks are not supported"),
-    ('<Binary name="blob" valueReference="901" causality="output" variability="discrete"/>',
-     "variable 'blob' (value reference 901, Binary): Binary variables are not supported"),
-    ('<UInt64 name="count" valueReference="902" causality="output" variability="discrete"/>',
-     "variable 'count' (value reference 902, UInt64): UInt64 does not fit an FMI 2.0 Integer"),
+    ('<UInt64 name="count" valueReference="902" causality="parameter" variability="fixed" start="4294967296"/>',
+     "variable 'count' (value reference 902, UInt64): start value 4294967296 does not fit the master's Integer"),
     ('<UInt32 name="n" valueReference="903" causality="structuralParameter" variability="fixed" start="3"/>',
      "variable 'n' (value reference 903, UInt32)"),
     ('<Int32 name="mode" valueReference="904" causality="structuralParameter" variability="tunable" start="3"/>',
      "structural parameters are supported only as array dimensions"),
-], ids=["clock", "binary", "uint64", "uint32-structural", "structural"])
+], ids=["clock", "uint64-start", "uint32-structural", "structural"])
 def test_the_adapter_refuses_what_it_cannot_run_naming_component_and_variable(fmus, tmp_path, xml, fragment):
     from cosim.fmi.fmi3 import UnsupportedFMI3Error, flat_model_description
 
