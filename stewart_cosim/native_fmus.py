@@ -63,11 +63,15 @@ def _vendor_renames() -> Dict[str, tuple]:
     return out
 
 
+#: the plant refuses parameters as its Python twin does, before the layer's own checks
+#: (plant_model.c's model_check_parameters, platform_check.h)
+PLANT_DEFINES = {"NATIVE_PARAMETER_CHECK": "1"}
+
 NATIVE_SOURCES: Dict[str, NativeSource] = {
     "StewartPlatformNative": NativeSource(
         "StewartPlatformNative", "StewartPlatform", ("fmi2_native.c", "plant_model.c", "plant_core.c"),
         "Hybrid six-axis Stewart isolation platform, native C: nonlinear dynamics generated from the Python model, "
-        "RK4 substeps, fourth-order Taylor base hold"),
+        "RK4 substeps, fourth-order Taylor base hold", defines=PLANT_DEFINES),
     "LADRCNative": NativeSource(
         "LADRCNative", "LADRC", ("fmi2_native.c", "ladrc_model.c", "ladrc_core.c", "plant_core.c"),
         "Six-channel LADRC with decoupling u = B^-1 U, native C (B from the generated mass matrix and H_p at home)"),
@@ -90,13 +94,13 @@ NATIVE_SOURCES: Dict[str, NativeSource] = {
         "Hybrid six-axis Stewart isolation platform, native C, FMI 2.0 model exchange: the state derivative from "
         "the nonlinear dynamics generated from the Python model; inputs held as in the co-simulation FMU "
         "(forces constant, fourth-order Taylor base hold from the time the base motion is set)",
-        defines={"NATIVE_MODEL_EXCHANGE": "1"}, kind="model-exchange"),
+        defines={**PLANT_DEFINES, "NATIVE_MODEL_EXCHANGE": "1"}, kind="model-exchange"),
     # FMI 3.0 co-simulation twins of the two (fmus/native/fmi3_native.c): the same model code, the
     # vectors of one unit as array variables (leg.force of dimension 6, payload.inertia of 3 x 3, ...)
     "StewartPlatformNative3": NativeSource(
         "StewartPlatformNative3", "StewartPlatform", ("fmi3_native.c", "plant_model.c", "plant_core.c"),
         "StewartPlatformNative as FMI 3.0 co-simulation (array variables): nonlinear dynamics generated from the "
-        "Python model, RK4 substeps, fourth-order Taylor base hold", fmi="3.0"),
+        "Python model, RK4 substeps, fourth-order Taylor base hold", defines=PLANT_DEFINES, fmi="3.0"),
     "LADRCNative3": NativeSource(
         "LADRCNative3", "LADRC", ("fmi3_native.c", "ladrc_model.c", "ladrc_core.c", "plant_core.c"),
         "LADRCNative as FMI 3.0 co-simulation (array variables): six-channel LADRC with decoupling u = B^-1 U",

@@ -51,6 +51,9 @@ ModelStatus model_initial_outputs(Values *v, void *model, double start_time, cha
 void model_feedthrough(Values *v, void *model, double t);
 #endif
 ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
+#ifdef NATIVE_PARAMETER_CHECK
+ModelStatus model_check_parameters(const Values *v, char *msg, size_t n);
+#endif
 ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
 
 typedef struct {
@@ -205,9 +208,15 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c_)
 {
     CHECK(c, "fmi2ExitInitializationMode", FMI2_MODE(ST_INIT));
     c->msg[0] = 0;
-    /* finite first; then the model's own checks (its messages say the most); then the bounds */
-    ModelStatus ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
-                         ? model_initialize(&c->v, c->model, c->b.time, c->msg, sizeof c->msg) : MODEL_ERROR;
+    /* a model's own parameter checks if it has them first (NATIVE_PARAMETER_CHECK: its twin's verdicts
+     * and messages); then every Real parameter finite; then model_initialize's checks; then the bounds */
+    ModelStatus ms = MODEL_OK;
+#ifdef NATIVE_PARAMETER_CHECK
+    ms = model_check_parameters(&c->v, c->msg, sizeof c->msg);
+#endif
+    if (ms == MODEL_OK)
+        ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
+                 ? model_initialize(&c->v, c->model, c->b.time, c->msg, sizeof c->msg) : MODEL_ERROR;
     if (ms == MODEL_OK && !check_parameters(&c->v, 1, c->msg, sizeof c->msg)) ms = MODEL_ERROR;
     fmi2Status s = report(c, "fmi2ExitInitializationMode", ms);
     if (s == fmi2OK) c->b.mode = ST_STEP;

@@ -42,6 +42,9 @@
 size_t model_size(void);
 ModelStatus model_initial_outputs(Values *v, void *model, char *msg, size_t n);
 ModelStatus model_initialize(Values *v, void *model, double start_time, char *msg, size_t n);
+#ifdef NATIVE_PARAMETER_CHECK
+ModelStatus model_check_parameters(const Values *v, char *msg, size_t n);
+#endif
 ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, size_t n);
 
 typedef enum { M_INSTANTIATED, M_INIT, M_STEP, M_TERMINATED, M_ERROR } Mode;
@@ -257,9 +260,15 @@ FMI3_Export fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     CHECK(c, "fmi3ExitInitializationMode", MODE(M_INIT));
     c->msg[0] = 0;
-    /* finite first; then the model's own checks (its messages say the most); then the bounds */
-    ModelStatus ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
-                         ? model_initialize(&c->v, c->model, c->time, c->msg, sizeof c->msg) : MODEL_ERROR;
+    /* a model's own parameter checks if it has them first (NATIVE_PARAMETER_CHECK: its twin's verdicts
+     * and messages); then every Real parameter finite; then model_initialize's checks; then the bounds */
+    ModelStatus ms = MODEL_OK;
+#ifdef NATIVE_PARAMETER_CHECK
+    ms = model_check_parameters(&c->v, c->msg, sizeof c->msg);
+#endif
+    if (ms == MODEL_OK)
+        ms = check_parameters(&c->v, 0, c->msg, sizeof c->msg)
+                 ? model_initialize(&c->v, c->model, c->time, c->msg, sizeof c->msg) : MODEL_ERROR;
     if (ms == MODEL_OK && !check_parameters(&c->v, 1, c->msg, sizeof c->msg)) ms = MODEL_ERROR;
     fmi3Status s = report(c, "fmi3ExitInitializationMode", ms);
     if (s == fmi3OK) c->mode = M_STEP; /* co-simulation without event mode: straight to step mode */

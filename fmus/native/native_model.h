@@ -47,6 +47,12 @@ typedef struct {
  *       one communication step; MODEL_DISCARD refuses it (the layer restores the
  *       values and the state as they were before the call)
  *
+ *   ModelStatus model_check_parameters(const Values *v, char *msg, size_t n);
+ *       only in a layer compiled with NATIVE_PARAMETER_CHECK: fmi2ExitInitializationMode's
+ *       (fmi3ExitInitializationMode's) first check, before the layer's own, for a model that
+ *       refuses parameters as its Python twin does (the plant: the same verdicts, the same
+ *       messages); MODEL_ERROR refuses with msg
+ *
  * The layer sets the start values of every variable from the table. */
 
 /* What a model function reports; the layer logs `message` and returns the status. */

@@ -16,6 +16,7 @@
 #include "native_vars.h"
 #include "plant_core.h"
 #include "platform_params.h"
+#include "platform_check.h"
 
 typedef struct {
     double X[PLANT_CORE_N_STATE]; /* the nonlinear state */
@@ -49,7 +50,38 @@ static double shortest_leg2(const double *p)
     return best;
 }
 
-/* the checks of StewartPlatform._model and _initial_state */
+/* StewartPlatform._model's refusal of valid values that make no platform (no static
+ * equilibrium): named as stewart_slavekit's model_failure names it, the first platform
+ * parameter changed from its start value as the culprit, and up to five listed */
+static ModelStatus no_platform(const Values *v, const char *why, char *msg, size_t n)
+{
+    char listed[1024] = "", value[40];
+    size_t used = 0;
+    int culprit = -1, shown = 0;
+    for (int k = 0; k < PLANT_CORE_N_PARAMS; k++) {
+        const int vr = VR_GEOMETRY_BASE_JOINT_1_1 + k;
+        const double x = v->r[vr], x0 = VARIABLES[vr].start;
+        if (x == x0 || (isnan(x) && isnan(x0))) continue;
+        if (culprit < 0) culprit = vr;
+        if (shown < 5 && used < sizeof listed) {
+            py_repr_double(x, value, sizeof value);
+            int w = snprintf(listed + used, sizeof listed - used, "%s%s = %s", shown ? ", " : "", VARIABLES[vr].name,
+                             value);
+            if (w > 0) used += (size_t)w;
+            shown++;
+        }
+    }
+    if (culprit < 0) culprit = VR_GEOMETRY_BASE_JOINT_1_1;
+    py_repr_double(v->r[culprit], value, sizeof value);
+    snprintf(msg, n, "parameter %s = %s is invalid: these parameters give no usable platform model (%s); parameters "
+                     "changed from their start values: %s", VARIABLES[culprit].name, value, why,
+             shown ? listed : "none");
+    return MODEL_ERROR;
+}
+
+/* the checks of StewartPlatform._model and _initial_state, in their order and with their
+ * messages (the platform's in platform_check.h); also the layer's model_check_parameters,
+ * before its own checks (NATIVE_PARAMETER_CHECK) */
 static ModelStatus check(const Values *v, double X[12], double *limit2, char *msg, size_t n)
 {
     const char *mode = v->s[VARIABLES[VR_SOLVER_MODE].string_index];
@@ -65,17 +97,33 @@ static ModelStatus check(const Values *v, double X[12], double *limit2, char *ms
                          "only cost time)", substeps, PLANT_MAX_SUBSTEPS);
         return MODEL_ERROR;
     }
+    ModelStatus s = platform_check(PARAMS(v), msg, n);
+    if (s != MODEL_OK) return s;
+    double xeq[12], residual = 0.0;
+    const int eq = plant_core_equilibrium(PARAMS(v), xeq, &residual);
+    if (eq == PLANT_CORE_EVAL_FAILED)
+        return no_platform(v, "PlantCoreError: plant_core_equilibrium: a generated function failed", msg, n);
+    if (eq != PLANT_CORE_OK) {
+        char why[96];
+        snprintf(why, sizeof why, "RuntimeError: no static equilibrium found (residual %.3g)", residual);
+        return no_platform(v, why, msg, n);
+    }
     *limit2 = shortest_leg2(PARAMS(v));
     const double *pose = &v->r[VR_INITIAL_POSE_1];
-    const double d2 = pose[0] * pose[0] + pose[1] * pose[1] + pose[2] * pose[2];
-    if (!(d2 < *limit2)) {
-        snprintf(msg, n, "parameter initial.pose = [%.17g, %.17g, %.17g, %.17g, %.17g, %.17g] is invalid: must be "
-                         "finite and within %.3g m of home", pose[0], pose[1], pose[2], pose[3], pose[4], pose[5],
-                 sqrt(*limit2));
-        return MODEL_ERROR;
-    }
     plant_core_initial_state(pose, &v->r[VR_INITIAL_VELOCITY_1], X);
+    const double d2 = pose[0] * pose[0] + pose[1] * pose[1] + pose[2] * pose[2];
+    if (!pc_all_finite(X, 12) || !(d2 < *limit2)) {
+        char valid[96];
+        snprintf(valid, sizeof valid, "must be finite and within %.3g m of home", sqrt(*limit2));
+        return pc_refuse(msg, n, "initial.pose", pose, 6, 0, valid);
+    }
     return MODEL_OK;
+}
+
+ModelStatus model_check_parameters(const Values *v, char *msg, size_t n)
+{
+    double X[12], limit2;
+    return check(v, X, &limit2, msg, n);
 }
 
 static ModelStatus outputs(Values *v, const double X[12], char *msg, size_t n)

@@ -132,6 +132,23 @@ def test_refusals_name_the_call_the_variable_and_the_count(fmus, tmp_path):
     s.f.freeInstance()
 
 
+def test_the_fmi3_plant_refuses_platform_parameters_as_the_python_plant(fmus, tmp_path):
+    """The plant's own checks come first in the FMI 3.0 layer too (platform_check.h): a zero stiffness
+    in the leg.stiffness array is refused with the Python plant's message, naming the element."""
+    from fmpy.fmi3 import fmi3Float64
+
+    s = _Raw3(fmus["plant"][0], tmp_path)
+    f = s.f._functions
+    k = list(s.f.getFloat64([s.vr("leg.stiffness")], nValues=6))
+    k[1] = 0.0
+    s.f.enterInitializationMode(startTime=0.0)
+    assert f["fmi3SetFloat64"](s.f.component, (c_uint * 1)(s.vr("leg.stiffness")), 1, (fmi3Float64 * 6)(*k), 6) == 0
+    assert f["fmi3ExitInitializationMode"](s.f.component) == 3
+    assert ("fmi3ExitInitializationMode: parameter leg.stiffness[2] = 0.0 is invalid: must be finite and > 0"
+            in s.log[-1]), s.log
+    s.f.freeInstance()
+
+
 # --------------------------------------------------------------------------- the adapter's refusals
 def _md_with(fmu, tmp_path, extra_xml):
     from fmpy import read_model_description

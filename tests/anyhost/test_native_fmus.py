@@ -12,7 +12,7 @@ from ctypes import byref, c_char_p, c_double, c_int, c_uint, c_void_p
 import numpy as np
 import pytest
 
-from anyhost_testkit import (STEP, HostFMU, first_differences, fmpy_replay, parameter_args, read_output_csv,
+from anyhost_testkit import (REPO, STEP, HostFMU, first_differences, fmpy_replay, parameter_args, read_output_csv,
                              write_input_csv)
 
 pytestmark = pytest.mark.fmu
@@ -99,7 +99,7 @@ def test_the_native_fmu_gives_its_python_twins_outputs(native_fmus, component, h
 class Raw:
     """One native FMU instance driven through its raw FMI functions, collecting the log."""
 
-    def __init__(self, host: HostFMU):
+    def __init__(self, host: HostFMU, fmu_type: int = 1):
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
                                fmi2CallbackLoggerTYPE)
 
@@ -118,7 +118,7 @@ class Raw:
         f = self.lib.fmi2Instantiate
         f.restype = c_void_p
         f.argtypes = [c_char_p, c_int, c_char_p, c_char_p, c_void_p, c_int, c_int]
-        self.c = c_void_p(f(b"x", 1, host.guid.encode(), b"file:///nowhere", ctypes.cast(byref(self._cb), c_void_p),
+        self.c = c_void_p(f(b"x", fmu_type, host.guid.encode(), b"file:///nowhere", ctypes.cast(byref(self._cb), c_void_p),
                             0, 1))
         assert self.c, self.log
         for name, args in {"fmi2SetupExperiment": [c_void_p, c_int, c_double, c_double, c_int, c_double],
@@ -161,8 +161,8 @@ class Raw:
     ("controller", "omega_o", 0.0, "parameter omega_o = 0.0 is invalid: observer bandwidth [rad/s]: must be finite"),
     ("controller", "model.mass_scale", -1.0, "parameter model.mass_scale = -1 is invalid: must be finite and > 0"),
     ("controller", "sample_period", float("nan"), "parameter sample_period = nan is invalid: must be finite"),
-    ("plant", "payload.mass", -1.0, "parameter payload.mass = -1 is invalid: must be >= 0"),
-    ("plant", "initial.pose[1]", 1.0, "parameter initial.pose = [1, 0, 0, 0, 0, 0] is invalid"),
+    ("plant", "payload.mass", -1.0, "parameter payload.mass = -1.0 is invalid: must be finite and > 0"),
+    ("plant", "initial.pose[1]", 1.0, "parameter initial.pose = [1.0, 0.0, 0.0, 0.0, 0.0, 0.0] is invalid"),
 ], ids=["omega_o-zero", "mass_scale-negative", "sample_period-nan", "plant-mass-negative", "initial-pose-far"])
 def test_bad_parameters_are_refused_with_fmi2Error_naming_them(native_fmus, component, name, value, fragment):
     s = Raw(native_fmus[component][1])
@@ -173,6 +173,125 @@ def test_bad_parameters_are_refused_with_fmi2Error_naming_them(native_fmus, comp
         assert s.step(0) == ERROR and "not allowed in the error state" in s.text  # no step after the refusal
     finally:
         s.free()
+
+
+# --------------------------------------------------------------------------- the plant's twin verdicts
+def _trial_values(start: float):
+    """What a user might set a platform parameter to, by mistake or not: zero, its opposite (or -1),
+    NaN, infinity, a thousand times it (or 1000)."""
+    return sorted({0.0, -start if start else -1.0, float("nan"), float("inf"), 1e3 * start if start else 1e3},
+                  key=repr)
+
+
+@pytest.fixture(scope="module")
+def python_plant(host_fmus):
+    """``verdict(name, value)``: ``None`` if the Python plant accepts ``name = value`` at the end of
+    initialization, else its refusal's text. The slave class the Python FMU runs, over that FMU's own
+    resources (its compiled plant core: the equilibrium the native plant computes)."""
+    import sys
+
+    for d in ("fmus/common", "fmus/plant"):
+        if str(REPO / d) not in sys.path:
+            sys.path.insert(0, str(REPO / d))
+    import StewartPlatform
+
+    resources = str(host_fmus["plant"].directory / "resources")
+
+    def verdict(name, value):
+        s = StewartPlatform.StewartPlatform(instance_name="plant", resources=resources)
+        assert s._plant_core()[0] is not None, "the Python plant runs without its compiled core"
+        s.enter_initialization_mode()
+        s.set_real([s.vr(name)], [value])
+        try:
+            s.exit_initialization_mode()
+        except Exception as e:  # ParameterError: the text its FMU logs
+            return str(e)
+        return None
+
+    return verdict
+
+
+def _native_verdict(host, name, value):
+    s = Raw(host)
+    try:
+        assert s.set_real([name], [value]) == OK
+        status = s.init()
+        assert status in (OK, ERROR), s.text
+        return None if status == OK else s.text
+    finally:
+        s.free()
+
+
+def test_the_native_plant_refuses_what_the_python_plant_refuses_with_its_message(native_fmus, python_plant):
+    """Every scalar of the platform parameter table, each set alone to each of five trial values: the
+    native plant accepts exactly what the Python plant accepts, and refuses the rest with the Python
+    plant's message (values as repr writes them, the renamed leg inertias, the missing equilibrium
+    with its residual and the parameters changed). Before platform_check.h, 284 of the 405 cases
+    differed: 95 accepted by the native plant only (zero stiffness, negative inertia, ...)."""
+    from stewart_model.parameter_table import scalar_names
+
+    host = native_fmus["plant"][1]
+    refused, accepted, differ = [], [], []
+    for name in scalar_names():
+        for value in _trial_values(float(host.variables[name].start or 0.0)):
+            python, native = python_plant(name, value), _native_verdict(host, name, value)
+            (accepted if python is None else refused).append((name, value))
+            if (python is None) != (native is None) or (python is not None and
+                                                        f"fmi2ExitInitializationMode: {python}" not in native):
+                differ.append(f"{name} = {value!r}:\n  Python: {python}\n  native: {native}")
+    assert not differ, f"{len(differ)} of {len(refused) + len(accepted)} verdicts differ:\n" + "\n".join(differ[:8])
+    # the trials reach every kind of refusal, and acceptance too
+    texts = {python_plant(n, v) for n, v in refused}
+    for kind in ("must be finite and > 0", "every entry must be finite", "must be symmetric",
+                 "no static equilibrium found", "leg.upper.inertia_axial", "must not exceed twice the longest"):
+        assert any(kind in t for t in texts), kind
+    assert len(accepted) > 50
+
+
+def test_the_native_plant_refuses_a_singular_joint_layout_as_the_python_plant(native_fmus, python_plant):
+    """Every payload joint moved onto joint 1 (six legs through one point: no moment about it): the
+    same refusal, its text to the condition number (whose digits depend on the SVD)."""
+    host = native_fmus["plant"][1]
+    names = [f"geometry.payload_joint[{i},{j}]" for i in range(2, 7) for j in (1, 2, 3)]
+    values = [float(host.variables[f"geometry.payload_joint[1,{j}]"].start) for i in range(2, 7) for j in (1, 2, 3)]
+    s = Raw(host)
+    try:
+        assert s.set_real(names, values) == OK
+        assert s.init() == ERROR
+        native = s.text
+    finally:
+        s.free()
+    import StewartPlatform
+
+    p = StewartPlatform.StewartPlatform(instance_name="plant", resources=str(host.directory / "resources"))
+    p.enter_initialization_mode()
+    p.set_real([p.vr(n) for n in names], values)
+    with pytest.raises(Exception) as e:
+        p.exit_initialization_mode()
+    head = str(e.value).split("(condition number")[0]
+    assert "makes H_p singular at the home pose" in head and head in native, (str(e.value), native)
+
+
+def test_the_model_exchange_plant_checks_its_parameters_as_the_co_simulation_one(tmp_path, python_plant):
+    """StewartPlatformNativeME is the same model compiled for model exchange: a zero stiffness and a
+    mover's centre of mass far beyond the leg are refused there with the Python plant's message too."""
+    from fmpy import read_model_description
+
+    from stewart_cosim.native_fmus import build_native_fmu
+
+    folder = tmp_path / "me"
+    with zipfile.ZipFile(build_native_fmu("StewartPlatformNativeME", tmp_path / "build")) as z:
+        z.extractall(folder)
+    md = read_model_description(str(folder / "modelDescription.xml"), validate=False)
+    host = HostFMU("plant", folder, "StewartPlatformNativeME", md.guid, {v.name: v for v in md.modelVariables})
+    for name, value in (("leg.stiffness[3]", 0.0), ("leg.upper.com_distance", 1e3)):
+        s = Raw(host, fmu_type=0)
+        try:
+            assert s.set_real([name], [value]) == OK
+            assert s.init() == ERROR
+            assert f"fmi2ExitInitializationMode: {python_plant(name, value)}" in s.text, s.text
+        finally:
+            s.free()
 
 
 def test_the_native_plant_refuses_the_linear_mode(native_fmus):
