@@ -344,8 +344,6 @@ def _child(spec: dict) -> None:
         result = {"ok": False, "error": f"{type(e).__name__}: {e}"}
     sys.stdout.write(MARK + json.dumps(result) + "\n")
     sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)  # skip the tools' native teardown (FMU unloading under a live interpreter)
 
 
 if __name__ == "__main__":

@@ -77,7 +77,6 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -533,8 +532,6 @@ def _libcosimpy_child(spec: dict) -> None:
             values = [obs.last_real_values(i, [r])[0] for i, r in refs]
             f.write(",".join("%.17g" % x for x in [t, *values]) + "\n")
     sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(0)  # skip the native teardown (FMU unloading under a live interpreter)
 
 
 if __name__ == "__main__":
