@@ -125,41 +125,21 @@ static const void *pbuf_get(pbuf *b, size_t n)
     return p;
 }
 
-static uint32_t pbuf_get_u32(pbuf *b)
-{
-    uint32_t x = 0;
-    const void *p = pbuf_get(b, sizeof x);
-    if (p)
-        memcpy(&x, p, sizeof x);
-    return x;
-}
-
-static int32_t pbuf_get_i32(pbuf *b)
-{
-    int32_t x = 0;
-    const void *p = pbuf_get(b, sizeof x);
-    if (p)
-        memcpy(&x, p, sizeof x);
-    return x;
-}
-
-static uint64_t pbuf_get_u64(pbuf *b)
-{
-    uint64_t x = 0;
-    const void *p = pbuf_get(b, sizeof x);
-    if (p)
-        memcpy(&x, p, sizeof x);
-    return x;
-}
-
-static double pbuf_get_f64(pbuf *b)
-{
-    double x = 0.0;
-    const void *p = pbuf_get(b, sizeof x);
-    if (p)
-        memcpy(&x, p, sizeof x);
-    return x;
-}
+/* pbuf_get_u32, _i32, _u64, _f64: the next value, or 0 (and b->bad) past the end */
+#define PBUF_GETTER(NAME, TYPE)                 \
+    static TYPE NAME(pbuf *b)                   \
+    {                                           \
+        TYPE x = 0;                             \
+        const void *p = pbuf_get(b, sizeof x);  \
+        if (p)                                  \
+            memcpy(&x, p, sizeof x);            \
+        return x;                               \
+    }
+PBUF_GETTER(pbuf_get_u32, uint32_t)
+PBUF_GETTER(pbuf_get_i32, int32_t)
+PBUF_GETTER(pbuf_get_u64, uint64_t)
+PBUF_GETTER(pbuf_get_f64, double)
+#undef PBUF_GETTER
 
 /* copies n elements of `size` bytes into out (which may be unaligned-safe memory) */
 static void pbuf_get_array(pbuf *b, void *out, size_t n, size_t size)

@@ -157,6 +157,15 @@ static void *scratch(int slot, size_t bytes)
     return mem[slot];
 }
 
+/* n elements of `size` bytes read from the request into scratch slot `slot` (NULL when out of memory) */
+static void *read_array(pbuf *b, int slot, uint32_t n, size_t size)
+{
+    void *p = scratch(slot, (size_t)n * size);
+    if (p)
+        pbuf_get_array(b, p, n, size);
+    return p;
+}
+
 #define NEED(fn, name)             \
     do {                           \
         if (!(fn))                 \
@@ -215,13 +224,10 @@ static fmi2Status serve(uint32_t op)
     case OP_GET_INTEGER:
     case OP_GET_BOOLEAN: {
         uint32_t n = pbuf_get_u32(b);
-        fmi2ValueReference *vr = (fmi2ValueReference *)scratch(0, n * sizeof *vr);
+        fmi2ValueReference *vr = (fmi2ValueReference *)read_array(b, 0, n, sizeof *vr);
         size_t size = op == OP_GET_REAL ? sizeof(fmi2Real) : sizeof(fmi2Integer);
         void *values = scratch(1, n * size);
-        if (!vr || !values)
-            return fmi2Error;
-        pbuf_get_array(b, vr, n, sizeof *vr);
-        if (b->bad)
+        if (!vr || !values || b->bad)
             return fmi2Error;
         fmi2Status s;
         if (op == OP_GET_REAL) {
@@ -239,11 +245,10 @@ static fmi2Status serve(uint32_t op)
     }
     case OP_GET_STRING: {
         uint32_t n = pbuf_get_u32(b);
-        fmi2ValueReference *vr = (fmi2ValueReference *)scratch(0, n * sizeof *vr);
+        fmi2ValueReference *vr = (fmi2ValueReference *)read_array(b, 0, n, sizeof *vr);
         fmi2String *values = (fmi2String *)scratch(1, n * sizeof *values);
         if (!vr || !values)
             return fmi2Error;
-        pbuf_get_array(b, vr, n, sizeof *vr);
         memset(values, 0, n * sizeof *values);
         NEED(F.getString, "fmi2GetString");
         fmi2Status s = F.getString(comp, vr, n, values);
@@ -256,13 +261,9 @@ static fmi2Status serve(uint32_t op)
     case OP_SET_BOOLEAN: {
         uint32_t n = pbuf_get_u32(b);
         size_t size = op == OP_SET_REAL ? sizeof(fmi2Real) : sizeof(fmi2Integer);
-        fmi2ValueReference *vr = (fmi2ValueReference *)scratch(0, n * sizeof *vr);
-        void *values = scratch(1, n * size);
-        if (!vr || !values)
-            return fmi2Error;
-        pbuf_get_array(b, vr, n, sizeof *vr);
-        pbuf_get_array(b, values, n, size);
-        if (b->bad)
+        fmi2ValueReference *vr = (fmi2ValueReference *)read_array(b, 0, n, sizeof *vr);
+        void *values = read_array(b, 1, n, size);
+        if (!vr || !values || b->bad)
             return fmi2Error;
         if (op == OP_SET_REAL) {
             NEED(F.setReal, "fmi2SetReal");
@@ -277,11 +278,10 @@ static fmi2Status serve(uint32_t op)
     }
     case OP_SET_STRING: {
         uint32_t n = pbuf_get_u32(b);
-        fmi2ValueReference *vr = (fmi2ValueReference *)scratch(0, n * sizeof *vr);
+        fmi2ValueReference *vr = (fmi2ValueReference *)read_array(b, 0, n, sizeof *vr);
         char **values = (char **)scratch(1, n * sizeof *values);
         if (!vr || !values)
             return fmi2Error;
-        pbuf_get_array(b, vr, n, sizeof *vr);
         for (uint32_t i = 0; i < n; i++)
             values[i] = pbuf_dup_str(b);
         fmi2Status s = F.setString ? F.setString(comp, vr, n, (const fmi2String *)values)
@@ -339,18 +339,15 @@ static fmi2Status serve(uint32_t op)
     }
     case OP_GET_DIRECTIONAL_DERIVATIVE: {
         uint32_t nu = pbuf_get_u32(b);
-        fmi2ValueReference *vu = (fmi2ValueReference *)scratch(0, nu * sizeof *vu);
+        fmi2ValueReference *vu = (fmi2ValueReference *)read_array(b, 0, nu, sizeof *vu);
         if (!vu)
             return fmi2Error;
-        pbuf_get_array(b, vu, nu, sizeof *vu);
         uint32_t nz = pbuf_get_u32(b);
-        fmi2ValueReference *vz = (fmi2ValueReference *)scratch(1, nz * sizeof *vz);
-        fmi2Real *known = (fmi2Real *)scratch(2, nz * sizeof *known);
+        fmi2ValueReference *vz = (fmi2ValueReference *)read_array(b, 1, nz, sizeof *vz);
+        fmi2Real *known = (fmi2Real *)read_array(b, 2, nz, sizeof *known);
         fmi2Real *unknown = (fmi2Real *)scratch(3, nu * sizeof *unknown);
         if (!vz || !known || !unknown)
             return fmi2Error;
-        pbuf_get_array(b, vz, nz, sizeof *vz);
-        pbuf_get_array(b, known, nz, sizeof *known);
         memset(unknown, 0, nu * sizeof *unknown);
         NEED(F.getDirectionalDerivative, "fmi2GetDirectionalDerivative");
         fmi2Status s = F.getDirectionalDerivative(comp, vu, nu, vz, nz, known, unknown);
@@ -360,13 +357,11 @@ static fmi2Status serve(uint32_t op)
     case OP_SET_REAL_INPUT_DERIVATIVES:
     case OP_GET_REAL_OUTPUT_DERIVATIVES: {
         uint32_t n = pbuf_get_u32(b);
-        fmi2ValueReference *vr = (fmi2ValueReference *)scratch(0, n * sizeof *vr);
-        fmi2Integer *order = (fmi2Integer *)scratch(1, n * sizeof *order);
+        fmi2ValueReference *vr = (fmi2ValueReference *)read_array(b, 0, n, sizeof *vr);
+        fmi2Integer *order = (fmi2Integer *)read_array(b, 1, n, sizeof *order);
         fmi2Real *values = (fmi2Real *)scratch(2, n * sizeof *values);
         if (!vr || !order || !values)
             return fmi2Error;
-        pbuf_get_array(b, vr, n, sizeof *vr);
-        pbuf_get_array(b, order, n, sizeof *order);
         if (op == OP_SET_REAL_INPUT_DERIVATIVES) {
             pbuf_get_array(b, values, n, sizeof *values);
             NEED(F.setRealInputDerivatives, "fmi2SetRealInputDerivatives");

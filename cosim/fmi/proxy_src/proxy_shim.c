@@ -667,49 +667,23 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
     return call(p, "fmi2DoStep");
 }
 
-FMI2_Export fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
-{
-    PROXY_OR_ERROR(c);
-    begin(p, OP_GET_STATUS);
-    pbuf_i32(&p->req, (int32_t)s);
-    fmi2Status r = call(p, "fmi2GetStatus");
-    if (!p->dead)
-        *value = (fmi2Status)pbuf_get_i32(&p->rep);
-    return r;
-}
-
-FMI2_Export fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
-{
-    PROXY_OR_ERROR(c);
-    begin(p, OP_GET_REAL_STATUS);
-    pbuf_i32(&p->req, (int32_t)s);
-    fmi2Status r = call(p, "fmi2GetRealStatus");
-    if (!p->dead)
-        *value = pbuf_get_f64(&p->rep);
-    return r;
-}
-
-FMI2_Export fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
-{
-    PROXY_OR_ERROR(c);
-    begin(p, OP_GET_INTEGER_STATUS);
-    pbuf_i32(&p->req, (int32_t)s);
-    fmi2Status r = call(p, "fmi2GetIntegerStatus");
-    if (!p->dead)
-        *value = pbuf_get_i32(&p->rep);
-    return r;
-}
-
-FMI2_Export fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
-{
-    PROXY_OR_ERROR(c);
-    begin(p, OP_GET_BOOLEAN_STATUS);
-    pbuf_i32(&p->req, (int32_t)s);
-    fmi2Status r = call(p, "fmi2GetBooleanStatus");
-    if (!p->dead)
-        *value = pbuf_get_i32(&p->rep);
-    return r;
-}
+/* fmi2GetStatus, fmi2GetRealStatus, ...: the kind out, the value back (kept as it was if the server died) */
+#define STATUS_GETTER(NAME, OP, TYPE, READ)                                          \
+    FMI2_Export fmi2Status NAME(fmi2Component c, const fmi2StatusKind s, TYPE *value) \
+    {                                                                                \
+        PROXY_OR_ERROR(c);                                                           \
+        begin(p, OP);                                                                \
+        pbuf_i32(&p->req, (int32_t)s);                                               \
+        fmi2Status r = call(p, #NAME);                                               \
+        if (!p->dead)                                                                \
+            *value = (TYPE)READ(&p->rep);                                            \
+        return r;                                                                    \
+    }
+STATUS_GETTER(fmi2GetStatus, OP_GET_STATUS, fmi2Status, pbuf_get_i32)
+STATUS_GETTER(fmi2GetRealStatus, OP_GET_REAL_STATUS, fmi2Real, pbuf_get_f64)
+STATUS_GETTER(fmi2GetIntegerStatus, OP_GET_INTEGER_STATUS, fmi2Integer, pbuf_get_i32)
+STATUS_GETTER(fmi2GetBooleanStatus, OP_GET_BOOLEAN_STATUS, fmi2Boolean, pbuf_get_i32)
+#undef STATUS_GETTER
 
 FMI2_Export fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
