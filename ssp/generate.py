@@ -117,7 +117,7 @@ def vendor_variant(structure):
     by the SSD alone: renamed connectors, the unit mN, and a LinearTransformation (factor 1e-3) on each
     force connection, mN to the plant's N."""
     from cosim import ssp
-    from cosim.native_fmus import NATIVE_SOURCES
+    from stewart_cosim.native_fmus import NATIVE_SOURCES
 
     renames = NATIVE_SOURCES["LADRCVendor"].renames
     variant = copy.deepcopy(structure)
@@ -151,7 +151,7 @@ def build(out: Path):
     from fmpy import read_model_description
 
     from cosim import ssp
-    from cosim.build import build_all
+    from stewart_cosim.build import build_all
     from stewart_ladrc.law import LADRCParams
     from stewart_model import Platform
     from stewart_model.parameter_table import INERTIA_PARAMETERS, scalars

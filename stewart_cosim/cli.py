@@ -250,7 +250,7 @@ def open_system(args: argparse.Namespace):
     except ValueError as e:
         raise UsageError(str(e)) from None
     runnable = runnable_ssp(args.ssp, args.build_dir, variant=getattr(args, "variant", None))
-    if runnable.packed_from is not None:  # on stderr: stdout may be data (params --json)
+    if runnable.repacked:  # on stderr: stdout may be data (params --json)
         print(f"packed {_rel(runnable.packed_from)} with the FMUs in {_rel(Path(args.build_dir) / 'fmus')} "
               f"into {_rel(runnable.path)}", file=sys.stderr, flush=True)
     return runnable, start_values

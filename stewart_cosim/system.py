@@ -16,6 +16,7 @@ from typing import Optional, Tuple, Union
 from stewart_cosim.build import FMU_SOURCES, build_all
 from cosim.errors import SSPError
 from cosim.ssp import DEFAULT_SSD, SSPPackage, pack_folder, read_ssd
+from cosim.ssp.pack import packed_digest
 from stewart_cosim.tree import TREE_ROOT
 
 __all__ = ["SSP_SOURCE", "DEFAULT_BUILD", "PACKAGE_NAME", "RunnableSSP", "default_ssp", "pack_folder",
@@ -51,12 +52,24 @@ class RunnableSSP:
         The folder that was packed with built FMUs into :attr:`path`, if any.
     built : tuple of pathlib.Path
         The built FMUs packed into :attr:`path` (empty when nothing was packed).
+    repacked : bool
+        Whether :attr:`path` was written now; ``False`` when it was packed already from the same
+        contents (the archive records their digest) or nothing was packed.
     """
 
     path: Path
     ssd_name: Optional[str] = None
     packed_from: Optional[Path] = None
     built: Tuple[Path, ...] = ()
+    repacked: bool = False
+
+
+def _pack(folder: Path, out: Path, fmus, ssd_name: Optional[str] = None) -> Tuple[Path, bool]:
+    """:func:`cosim.ssp.pack_folder`, and whether it wrote the archive (it does not when the
+    archive holds the same contents already)."""
+    before = packed_digest(out)
+    out = pack_folder(folder, out, fmus, ssd_name)
+    return out, before is None or packed_digest(out) != before
 
 
 def is_buildable_source(source: str) -> bool:
@@ -107,8 +120,8 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
     """
     build_dir = Path(build_dir)
     if path is None and variant is None:
-        return RunnableSSP(default_ssp(build_dir, force=force), None, SSP_SOURCE,
-                           tuple(sorted((build_dir / "fmus").glob("*.fmu"))))
+        out, repacked = _pack(SSP_SOURCE, build_dir / PACKAGE_NAME, build_all(build_dir, force=force))
+        return RunnableSSP(out, None, SSP_SOURCE, tuple(sorted((build_dir / "fmus").glob("*.fmu"))), repacked)
     p = Path(path) if path is not None else SSP_SOURCE
     if not p.exists():
         raise SSPError("no such file or folder; give an .ssp archive, an SSP folder or an .ssd file "
@@ -150,6 +163,5 @@ def runnable_ssp(path: Union[str, Path, None] = None, build_dir: Union[str, Path
     base = PACKAGE_NAME[:-4] if folder.resolve() == SSP_SOURCE.resolve() else folder.resolve().name
     variant = Path(ssd_name).stem if ssd_name and ssd_name != DEFAULT_SSD else ""
     name = f"{base}{'_' + variant if variant else ''}.ssp"
-    out = pack_folder(folder, build_dir / name, fmus, ssd_name)  # the variant is the package's SystemStructure.ssd
-    return RunnableSSP(out, None, folder,
-                       tuple(fmus[Path(m).stem] for m in sorted(set(missing))))
+    out, repacked = _pack(folder, build_dir / name, fmus, ssd_name)  # the variant is the package's SystemStructure.ssd
+    return RunnableSSP(out, None, folder, tuple(fmus[Path(m).stem] for m in sorted(set(missing))), repacked)

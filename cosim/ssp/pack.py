@@ -1,6 +1,7 @@
 """Packing an ``.ssp`` archive by the SSP packaging rules."""
 from __future__ import annotations
 
+import hashlib
 import os
 import zipfile
 from pathlib import Path
@@ -16,6 +17,21 @@ from cosim.ssp.xmlutil import _parse_xml
 
 
 # --------------------------------------------------------------------------- packing
+#: the archive comment that records what a package was packed from (see :func:`packed_digest`)
+_DIGEST_PREFIX = b"packed content sha256 "
+
+
+def packed_digest(path: Union[str, os.PathLike]) -> Optional[str]:
+    """The content digest :func:`pack_ssp` wrote into an archive's comment, or ``None`` (no such
+    file, not a zip, or packed by another tool)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            comment = zf.comment
+    except (OSError, zipfile.BadZipFile):
+        return None
+    return comment[len(_DIGEST_PREFIX):].decode("ascii") if comment.startswith(_DIGEST_PREFIX) else None
+
+
 def pack_ssp(output: Union[str, os.PathLike], folder: Optional[Union[str, os.PathLike]] = None,
              files: Optional[Mapping[str, Union[str, os.PathLike, bytes]]] = None) -> Path:
     """Pack an SSP archive by the SSP packaging rules.
@@ -44,6 +60,13 @@ def pack_ssp(output: Union[str, os.PathLike], folder: Optional[Union[str, os.Pat
     SSPError
         If there is no ``SystemStructure.ssd`` at the root, or a component source or
         a binding source of any SSD is missing from the archive.
+
+    Notes
+    -----
+    The archive's comment holds a SHA-256 digest of its members' names and contents
+    (:func:`packed_digest`). An archive that already holds the same members is left as
+    it is: packing the same system again writes nothing (the archive would be the same
+    bytes: members in a fixed order with a fixed date).
     """
     members: Dict[str, Union[Path, bytes]] = {}
     if folder is not None:
@@ -68,16 +91,25 @@ def pack_ssp(output: Union[str, os.PathLike], folder: Optional[Union[str, os.Pat
     if problems:
         raise SSPError("; ".join(problems), file=str(output))
     out = Path(output)
+    # the SSDs first, then everything else in sorted order (reproducible archives)
+    order = sorted(members, key=lambda n: (not (n.endswith(".ssd") and "/" not in n), n))
+    data = {name: (members[name] if isinstance(members[name], (bytes, bytearray)) else Path(members[name]).read_bytes())
+            for name in order}
+    h = hashlib.sha256()
+    for name in order:
+        h.update(name.encode() + b"\0" + hashlib.sha256(data[name]).digest())
+    digest = h.hexdigest()
+    if out.is_file() and packed_digest(out) == digest:
+        return out  # packed from the same contents already
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(out.suffix + ".tmp")
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        # the SSDs first, then everything else in sorted order (reproducible archives)
-        for name in sorted(members, key=lambda n: (not (n.endswith(".ssd") and "/" not in n), n)):
-            src = members[name]
+        for name in order:
             info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             info.external_attr = 0o644 << 16
-            zf.writestr(info, src if isinstance(src, (bytes, bytearray)) else Path(src).read_bytes())
+            zf.writestr(info, data[name])
+        zf.comment = _DIGEST_PREFIX + digest.encode("ascii")
     os.replace(tmp, out)
     return out
 

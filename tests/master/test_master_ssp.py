@@ -248,3 +248,24 @@ def test_fmpy_reads_our_package(make_ssp, fmus):
     ssp = make_ssp({"src": fmus["source"], "gain": fmus["gain"]}, [("src.y", "gain.u")], step_size=5e-4)
     ssd = fmpy_read_ssd(str(ssp))  # validates against the XSD itself
     assert [c.name for c in find_components(ssd.system)] == ["src", "gain"]
+
+
+def test_packing_the_same_contents_again_writes_nothing(tmp_path):
+    """The archive's comment holds the digest of its members: the same members leave the archive as
+    it is (same inode and time), other contents, or an archive packed by another tool, are packed."""
+    from cosim.ssp.pack import packed_digest
+
+    ssd = S.ssd_to_bytes(S.SystemStructure(name="s", system=S.System(name="top")))
+    out = tmp_path / "s.ssp"
+    S.pack_ssp(out, files={"SystemStructure.ssd": ssd, "resources/a.ssv": b"<x/>"})
+    digest, stamp = packed_digest(out), (out.stat().st_ino, out.stat().st_mtime_ns)
+    assert digest is not None and len(digest) == 64
+    S.pack_ssp(out, files={"SystemStructure.ssd": ssd, "resources/a.ssv": b"<x/>"})
+    assert (out.stat().st_ino, out.stat().st_mtime_ns) == stamp
+    S.pack_ssp(out, files={"SystemStructure.ssd": ssd, "resources/a.ssv": b"<y/>"})
+    assert packed_digest(out) not in (None, digest) and out.stat().st_ino != stamp[0]
+    with zipfile.ZipFile(out, "a") as z:  # as another tool leaves it: no digest
+        z.comment = b""
+    assert packed_digest(out) is None
+    S.pack_ssp(out, files={"SystemStructure.ssd": ssd, "resources/a.ssv": b"<y/>"})
+    assert packed_digest(out) is not None

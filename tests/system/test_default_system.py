@@ -63,6 +63,22 @@ class TestPackage:
         assert r.path == tmp_path / "StewartIsolation.ssp" and r.packed_from == SSP_DIR
         assert {p.stem for p in r.built} == set(default_system.fmus)
 
+    def test_a_folder_is_packed_once_per_content(self, default_system, tmp_path):
+        """The second resolution of the same folder writes nothing and says so (``repacked``); a changed
+        parameter set packs again."""
+        folder = tmp_path / "system"
+        shutil.copytree(SSP_DIR, folder)
+        shutil.copytree(default_system.build_dir / "fmus", tmp_path / "build" / "fmus")
+        first = runnable_ssp(folder, tmp_path / "build")
+        stamp = first.path.stat().st_mtime_ns, first.path.stat().st_ino
+        second = runnable_ssp(folder, tmp_path / "build")
+        assert first.repacked and not second.repacked
+        assert (second.path.stat().st_mtime_ns, second.path.stat().st_ino) == stamp
+        ssv = folder / "resources" / "sets" / "passive.ssv"
+        ssv.write_text(ssv.read_text() + "\n")
+        third = runnable_ssp(folder, tmp_path / "build")
+        assert third.repacked and third.path.stat().st_ino != stamp[1]
+
     def test_a_folder_with_foreign_absent_fmus_is_refused(self, tmp_path):
         folder = tmp_path / "vendor"
         shutil.copytree(SSP_DIR, folder)
