@@ -235,7 +235,9 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
 
     The values are resolved as the master resolves them (:mod:`cosim.master.parameters`):
     the FMU's start value, overridden by the SSD's parameter bindings in SSP order,
-    then by the run-time parameter sets, then by ``start_values``.
+    then by the run-time parameter sets, then by ``start_values``; a parameter that a
+    system's parameter connector feeds takes the connector's value through the
+    connection, whatever was given for it directly.
 
     Parameters
     ----------
@@ -258,8 +260,10 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
         "source", "origin", "description"}``: ``source`` names the file or set
         the value comes from (``"resources/plant.ssv"``,
         ``"parameter set 'passive' (resources/sets/passive.ssv)"``, ``"--set"``,
-        ``"start value in resources/StewartPlatform.fmu"``), ``origin`` is one of
-        ``"fmu"``, ``"binding"``, ``"parameter-set"``, ``"override"``.
+        ``"start value in resources/StewartPlatform.fmu"``, or, for a parameter fed
+        by a system's parameter connector, ``"connection k_cref -> addP.k1 (k_cref =
+        30.0 from resources/parameters.ssv)"``), ``origin`` is one of ``"fmu"``,
+        ``"binding"``, ``"parameter-set"``, ``"override"``, ``"connection"``.
 
     Raises
     ------
@@ -349,7 +353,8 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
                 continue
             rv = values.get((c.name, v.name))
             if rv is not None:
-                origin, source = kinds.get(rv.origin, "binding"), rv.origin
+                origin = "connection" if rv.connection is not None else kinds.get(rv.origin, "binding")
+                source = rv.origin
                 value = rv.value
             else:
                 origin, source = "fmu", f"start value in {c.source}"

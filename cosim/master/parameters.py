@@ -8,7 +8,13 @@ the same variable):
    precedence over a lower one),
 3. run-time parameter sets (``parameter_set=``: a set name, an ``.ssv`` path or a
    ``{"component.variable": value}`` dict), in the order given,
-4. ``start_values={"component.variable": value}`` (the CLI's ``--set``).
+4. ``start_values={"component.variable": value}`` (the CLI's ``--set``),
+5. the connections from system parameter connectors (``k_cref -> addP.k1``): a
+   parameter they feed takes the connector's value, whatever the layers above
+   gave it directly (that value has no effect, and a warning says so).
+
+Any layer may give a value to a system's parameter connector, by its
+hierarchical name (``k_cref``, ``Sub.K``); the last one is the connector's value.
 
 Names from the SSD that match no variable are ignored, as SSP prescribes, but
 reported (and refused with ``strict=True``); names given at run time that match
@@ -44,6 +50,8 @@ class ResolvedValue:
     variable: Any  # fmpy ModelVariable, or the system connector name
     value: Any
     origin: str
+    #: for a parameter that a system's parameter connector feeds: the connection that sets it (``"k -> gain.k"``)
+    connection: Optional[str] = None
 
 
 def settable(variable) -> bool:
@@ -199,15 +207,43 @@ def assignments_from_mapping(values: Optional[Mapping[str, Any]], component_name
     return out
 
 
+def _system_connectors(structure: SystemStructure) -> Dict[str, Tuple[int, Any]]:
+    """Every system connector by its hierarchical name (``k``, ``Sub.K``), with its system's depth (top: 0)."""
+    out: Dict[str, Tuple[int, Any]] = {}
+
+    def walk(system, path: str, depth: int) -> None:
+        for c in system.connectors:
+            out.setdefault(path + c.name, (depth, c))
+        for sub in system.systems:
+            walk(sub, path + sub.name + ".", depth + 1)
+
+    walk(structure.nested_system or structure.system, "", 0)
+    return out
+
+
 def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, Any],
                    assignments: Sequence[ParameterAssignment], strict: bool = False
                    ) -> Tuple[Dict[Tuple[Optional[str], str], ResolvedValue], List[str]]:
-    """Check and convert assignments; later ones override earlier ones.
+    """Check and convert assignments; later ones override earlier ones, connections override both.
+
+    A component parameter that a system's parameter connector feeds through a
+    connection (``k_cref -> addP.k1``, at any level of nesting) takes the
+    connector's value, through the connection's LinearTransformation, whatever
+    order the assignments come in: SSP connections are data flow into their end
+    (SSP 1.0.1 and 2.0 section 5.3.2.1: one inbound connection per parameter), and
+    the bindings are applied before initialization, where the connection then
+    sets the parameter (OMSimulator does the same). A direct value for such a
+    parameter has no effect and is reported in ``warnings``, naming where it came
+    from and the connection. When several connectors on one chain have values, the
+    outermost one's flows in. A connector with no value passes nothing on: the
+    parameter keeps its direct value or its start value. A value for a parameter
+    connector that feeds nothing is kept for it, with a note.
 
     Parameters
     ----------
     structure : SystemStructure
-        The system (for system connector names).
+        The system (its connectors, and the parameters its parameter connectors
+        feed: :attr:`cosim.ssp.System.aliases`).
     model_descriptions : mapping
         ``{component: ModelDescription}``.
     assignments : sequence of ParameterAssignment
@@ -218,9 +254,11 @@ def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, 
     Returns
     -------
     values : dict
-        ``{(component or None, variable name): ResolvedValue}`` (the last value wins).
+        ``{(component or None, variable name): ResolvedValue}`` (the last value wins;
+        a connected parameter's comes from its connection, ``ResolvedValue.connection``).
     warnings : list of str
-        SSD names that matched nothing and were ignored.
+        SSD names that matched nothing and were ignored; direct values that a
+        connection overrides; values for parameter connectors that feed nothing.
 
     Raises
     ------
@@ -230,35 +268,30 @@ def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, 
     """
     variables = {c: {v.name: v for v in md.modelVariables} for c, md in model_descriptions.items()}
     system_connectors = {c.name: c for c in structure.system.connectors}
-    all_names = [f"{c}.{n}" for c, vs in variables.items() for n in vs] + list(system_connectors)
+    connectors = _system_connectors(structure)
+    aliases = structure.system.aliases
+    all_names = [f"{c}.{n}" for c, vs in variables.items() for n in vs] + list(system_connectors) + \
+        [n for n in aliases if n not in system_connectors]
     out: Dict[Tuple[Optional[str], str], ResolvedValue] = {}
     warnings: List[str] = []
+    # (component, variable) -> [(parameter connector, transformation from it)]: what the connections feed
+    fed: Dict[Tuple[str, str], List[Tuple[str, Any]]] = {}
+    for name, targets in aliases.items():
+        for comp, var, lt in targets:
+            fed.setdefault((comp, var), []).append((name, lt))
+    connector_values: Dict[str, Tuple[Any, ParameterAssignment]] = {}
+    notes: List[str] = []  # values that set nothing, as SSP allows: reported, not warned about
+    direct: Dict[Tuple[str, str], List[ParameterAssignment]] = {}
 
-    for a in assignments:
-        if a.component is None:
-            if a.variable in system_connectors:
-                conn = system_connectors[a.variable]
-                try:
-                    value = convert_value(a.value, conn.type or "Real", a.type, parse_strings=not a.from_ssd)
-                except ValueError as e:
-                    raise ParameterBindingError(f"{a.origin}: system connector {a.variable!r}: {e}",
-                                                variable=a.variable) from None
-                out[(None, a.variable)] = ResolvedValue(None, a.variable, value, a.origin)
-                continue
-            message = (f"{a.origin}: {a.variable!r} names no variable of the system (names are "
-                       "'component.variable'; components: " + ", ".join(map(repr, variables)) + ").")
-            hint = close_matches(a.variable, all_names)
-            if a.from_ssd and not strict:
-                warnings.append(message + (f" Ignored; close matches: {hint}" if hint else " Ignored."))
-                continue
-            raise ParameterBindingError(message, variable=a.variable, close_matches=hint)
+    def component_value(a: ParameterAssignment) -> Optional[ResolvedValue]:
+        """The assignment to a component variable checked and converted; None if ignored (a warning)."""
         v = variables[a.component].get(a.variable)
         if v is None:
             message = f"{a.origin}: component {a.component!r} has no variable {a.variable!r}."
             hint = close_matches(a.variable, variables[a.component])
             if a.from_ssd and not strict:
                 warnings.append(message + (f" Ignored; close matches: {hint}" if hint else " Ignored."))
-                continue
+                return None
             raise ParameterBindingError(message, component=a.component, variable=a.variable, close_matches=hint)
         if not settable(v):
             raise ParameterBindingError(
@@ -289,10 +322,73 @@ def resolve_values(structure: SystemStructure, model_descriptions: Mapping[str, 
                 missing = " and ".join(repr(n) for n, d in ((a.unit, given), (unit, wanted)) if d is None)
                 warnings.append(f"{where}; no definition of {missing} (ssc:Units of the SSD or the parameter set, "
                                 "or the FMU's UnitDefinitions), so it is applied unconverted.")
-        out[(a.component, a.variable)] = ResolvedValue(a.component, v, value, origin)
+        return ResolvedValue(a.component, v, value, origin)
+
+    for a in assignments:
+        if a.component is None:
+            if a.variable in system_connectors or a.variable in aliases:
+                conn = connectors[a.variable][1] if a.variable in connectors else system_connectors[a.variable]
+                try:
+                    value = convert_value(a.value, conn.type or "Real", a.type, parse_strings=not a.from_ssd)
+                except ValueError as e:
+                    raise ParameterBindingError(f"{a.origin}: system connector {a.variable!r}: {e}",
+                                                variable=a.variable) from None
+                out[(None, a.variable)] = ResolvedValue(None, a.variable, value, a.origin)
+                if a.variable in aliases:
+                    connector_values[a.variable] = (value, a)
+                    if not aliases[a.variable]:
+                        notes.append(f"{a.origin}: {a.variable} is a parameter connector connected to no "
+                                        f"parameter; the value {a.value!r} is kept for it and sets nothing.")
+                continue
+            message = (f"{a.origin}: {a.variable!r} names no variable of the system (names are "
+                       "'component.variable'; components: " + ", ".join(map(repr, variables)) + ").")
+            hint = close_matches(a.variable, all_names)
+            if a.from_ssd and not strict:
+                warnings.append(message + (f" Ignored; close matches: {hint}" if hint else " Ignored."))
+                continue
+            raise ParameterBindingError(message, variable=a.variable, close_matches=hint)
+        rv = component_value(a)
+        if rv is not None:
+            out[(a.component, a.variable)] = rv
+            if (a.component, a.variable) in fed:
+                direct.setdefault((a.component, a.variable), []).append(a)
+
+    # the connections from parameter connectors: applied after every direct value, so they win
+    passed_over = set()
+    for (comp, var), feeders in fed.items():
+        valued = [(connectors[n][0] if n in connectors else 0, i, n, lt) for i, (n, lt) in enumerate(feeders)
+                  if n in connector_values]
+        if not valued:
+            continue  # no value to pass on: the parameter keeps its own
+        _, _, name, lt = min(valued)  # the outermost: data flows from a system's connector inwards
+        value, src = connector_values[name]
+        if lt is not None and isinstance(value, float):
+            value = lt.factor * value + lt.offset
+        link = f"{name} -> {comp}.{var}"
+        what = f"{name} = {src.value!r} from {src.origin}"
+        unit = src.unit or (connectors[name][1].unit if name in connectors else None)
+        rv = component_value(ParameterAssignment(comp, var, src.type, value, unit, f"connection {link} ({what})",
+                                                 from_ssd=src.from_ssd, unit_definition=src.unit_definition))
+        if rv is None:
+            continue
+        rv.connection = link
+        out[(comp, var)] = rv
+        for d in direct.get((comp, var), []):
+            given = f"{name} = {src.value!r}" + (" from the same source" if d.origin == src.origin else
+                                                  f" from {src.origin}")
+            warnings.append(f"{d.origin}: the value {d.value!r} for {comp}.{var} has no effect: the connection "
+                            f"{link} sets it to {rv.value!r} ({given}).")
+        for _, _, other, _ in valued:
+            if other != name and other not in passed_over:
+                passed_over.add(other)
+                o = connector_values[other][1]
+                warnings.append(f"{o.origin}: the value {o.value!r} for {other} has no effect: {other} is fed "
+                                f"from {name} through the connections ({what}).")
     for w in warnings:
         _log.warning("%s", w)
-    return out, warnings
+    for n in notes:
+        _log.info("%s", n)
+    return out, notes + warnings
 
 
 def parse_set_options(items: Sequence[str]) -> Dict[str, str]:

@@ -16,7 +16,10 @@ Parameter values are resolved here as SSP defines them
 ones at the same level, and system-level bindings override component-level ones; a
 binding's ``prefix`` is prepended to every name of its source. Run-time parameter
 sets (:func:`load_parameter_sets`) come after all of the SSD's own bindings; their
-names are hierarchical, ``component.variable``.
+names are hierarchical, ``component.variable``. A value for a system's
+parameter connector stays the connector's; the master passes it on through the
+connections, and a parameter so fed takes it over any value given directly
+(:func:`cosim.master.parameters.resolve_values`).
 
 Annotations
 -----------

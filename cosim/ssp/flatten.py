@@ -31,9 +31,10 @@ def flatten_system(system: System, origin: Optional[str] = None) -> System:
     the way, ``suppressUnitConversion`` kept where any link has it); the top level's
     own connectors stay. Parameter bindings of a nested system move to the top with
     its path before their prefix, deepest first, so that (SSP 1.0) a higher level's
-    binding wins over a lower one's. A value bound to a nested system's parameter
-    connector reaches the component parameters it is connected to
-    (:attr:`System.aliases`).
+    binding wins over a lower one's. Every system parameter connector (top level
+    or nested) keeps the component parameters its connections feed, each with the
+    transformation from it (:attr:`System.aliases`): the master passes a value given
+    to the connector on to them (:func:`cosim.master.parameters.resolve_values`).
 
     Raises
     ------

@@ -295,7 +295,7 @@ class System:
     #: ``ssd:SignalDictionaryReference`` elements (before flattening)
     references: List[SignalDictionaryReference] = field(default_factory=list)
     #: after flattening: ``{"Sub.connector": [(component, variable, transformation)]}``, the component
-    #: parameters a nested system's parameter connector feeds (a binding of it sets them)
+    #: parameters a system's parameter connector (top level or nested) feeds: a value given to it sets them
     aliases: Dict[str, List[Tuple[str, str, Optional["LinearTransformation"]]]] = field(default_factory=dict)
 
     def component(self, name: str) -> Optional[Component]:

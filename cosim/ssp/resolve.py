@@ -40,7 +40,10 @@ def binding_assignments(structure: SystemStructure) -> List[ParameterAssignment]
     SSP 1.0 precedence: within one level, later bindings override earlier ones;
     system-level bindings override component-level ones. So the component-level
     bindings come first (each component's in document order), then the system
-    level's. A binding's ``prefix`` is prepended to each name of its set.
+    level's. A binding's ``prefix`` is prepended to each name of its set. A value
+    for a system's parameter connector (``k``, ``Sub.K``) stays an assignment to
+    that connector (``component=None``); what it feeds through connections is the
+    master's to resolve (:func:`cosim.master.parameters.resolve_values`).
 
     Returns
     -------
@@ -73,16 +76,9 @@ def binding_assignments(structure: SystemStructure) -> List[ParameterAssignment]
         what = f"binding of system {level!r}" if level else "system binding"
         for p in ps.parameters:
             name = b.prefix + p.name
-            if name in aliases:  # a nested system's parameter connector: the parameters it feeds
-                for comp, var, lt in aliases[name]:
-                    value = p.value
-                    if lt is not None and p.type == "Real":
-                        value = lt.factor * float(value) + lt.offset
-                    out.append(ParameterAssignment(comp, var, p.type, value, p.unit,
-                                                   f"{ps.origin or structure.origin}: {what}, through {name}",
-                                                   unit_definition=unit_of(ps, p)))
-                continue
-            comp, var = split_hierarchical_name(name, names)
+            # a system's parameter connector (any level) keeps its name: the master passes its value on
+            # through the connections to the parameters it feeds (cosim.master.parameters)
+            comp, var = (None, name) if name in aliases else split_hierarchical_name(name, names)
             out.append(ParameterAssignment(comp, var, p.type, p.value, p.unit, f"{ps.origin or structure.origin}: {what}",
                                            unit_definition=unit_of(ps, p)))
     return out

@@ -8,7 +8,8 @@ Each system here has a value known in closed form, with the project's fake slave
 - the same gain two levels down, fed from the top through input connectors;
 - parameter bindings at three levels, the higher level winning (SSP 1.0);
 - a nested system's parameter connector bound at the top, feeding the gain's ``k``
-  through a LinearTransformation;
+  through a LinearTransformation; on a chain of parameter connectors the outermost
+  one's value flows in;
 - names with the path (``Sub.Inner.gain.y``) in the results and in ``start_values``;
 - the SSD written back nested, read again to the same flat system.
 """
@@ -135,11 +136,32 @@ def test_a_bound_parameter_connector_sets_the_parameter_it_feeds(tmp_path, fmus)
     assert structure.system.connections and all(c.end_connector != "k" for c in structure.system.connections)
     (target,) = structure.system.aliases["Sub.K"]
     assert target[:2] == ("Sub.Inner.gain", "k") and target[2].factor == 10.0
-    (a,) = [a for a in S.binding_assignments(structure) if a.variable == "k"]
-    assert a.component == "Sub.Inner.gain" and a.value == pytest.approx(3.0, rel=1e-15) and "through Sub.K" in a.origin
-    res = simulate_ssp(ssp, stop_time=N * H, step_size=H)
+    (a,) = [a for a in S.binding_assignments(structure) if a.variable == "Sub.K"]
+    assert a.component is None and a.value == 0.3  # the connector's value: the master passes it on
+    with Simulation(ssp) as sim:
+        res = sim.run(N * H)
+        rv = sim._values[("Sub.Inner.gain", "k")]
+    assert rv.value == pytest.approx(3.0, rel=1e-15) and rv.connection == "Sub.K -> Sub.Inner.gain.k"
     t = res["time"]
     np.testing.assert_allclose(res["Sub.Inner.gain.y"][1:], 3.0 * t[:-1] + 5.0, rtol=1e-14)
+
+
+def test_the_outermost_parameter_connector_on_a_chain_gives_the_value(tmp_path, fmus):
+    """Top binds Sub.K = 0.3, Sub binds Inner.K = 0.9 and Inner.gain.k = 2: data flows Sub.K -> Inner.K ->
+    (factor 10) -> gain.k, so k = 3 and the other two values have no effect (both are reported)."""
+    ssp = _pack(tmp_path, fmus, _down(fmus, top_bindings=[_binding({"Sub.K": 0.3})],
+                                      sub_bindings=[_binding({"Inner.K": 0.9, "Inner.gain.k": 2.0})],
+                                      k_connector=True, k_factor=10.0))
+    with Simulation(ssp) as sim:
+        res = sim.run(N * H)
+        warnings = [w for w in sim.warnings if "has no effect" in w]
+    t = res["time"]
+    np.testing.assert_allclose(res["Sub.Inner.gain.y"][1:], 3.0 * t[:-1] + 5.0, rtol=1e-14)
+    assert len(warnings) == 2, warnings
+    assert any("the value 2.0 for Sub.Inner.gain.k has no effect: the connection Sub.K -> Sub.Inner.gain.k sets it "
+               "to 3.0" in w for w in warnings), warnings
+    assert any("the value 0.9 for Sub.Inner.K has no effect: Sub.Inner.K is fed from Sub.K" in w
+               for w in warnings), warnings
 
 
 def test_written_back_nested_and_read_to_the_same_flat_system(tmp_path, fmus):

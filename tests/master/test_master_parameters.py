@@ -9,7 +9,10 @@ import numpy as np
 import pytest
 
 from cosim import ParameterBindingError, SSPError, Simulation, simulate_ssp
-from cosim.ssp import Parameter, ParameterBinding, ParameterSet, Unit
+from cosim.ssp import (Connection, Connector, LinearTransformation, Parameter, ParameterBinding, ParameterSet, System,
+                       Unit)
+
+from cosim_testkit import make_system, write_package
 
 H = 1e-3
 
@@ -169,6 +172,66 @@ class TestStartValues:
         with pytest.raises(ParameterBindingError, match=r"gain\.bias is in 'mm' but the value is given in 's', which "
                                                         r"is not the same quantity"):
             Simulation(make_ssp(comps, bindings={"gain": [ParameterBinding(parameter_set=bad)]}))
+
+
+@pytest.mark.fmu
+class TestParameterConnections:
+    """A system parameter connector ``K`` connected to ``gain.k`` (factor 10): the parameter takes
+    ``10 K`` whatever is given for ``gain.k`` directly, as OMSimulator does (its test
+    import_export_parameters1: k_cref = 30 and addP.k1 = 10 in one .ssv give addP.k1 = 30)."""
+
+    def _ssp(self, make_ssp, fmus, values=None, factor=10.0):
+        k = Connection(None, "K", "gain", "k", transformation=LinearTransformation(factor, 0.0))
+        return make_ssp(_comps(fmus), [("src.y", "gain.u"), k], system_connectors=[Connector("K", "parameter", "Real")],
+                        system_bindings=[ParameterBinding(source="resources/system.ssv")] if values else [],
+                        ssv={"resources/system.ssv": ParameterSet("system", [Parameter(n, "Real", v)
+                                                                             for n, v in values.items()])}
+                        if values else None)
+
+    @pytest.mark.parametrize("values, run, expected, overridden", [
+        pytest.param({"K": 0.3, "gain.k": 2.0}, {}, 3.0, "resources/system.ssv", id="later-entry-of-the-same-ssv"),
+        pytest.param({"gain.k": 2.0, "K": 0.3}, {}, 3.0, "resources/system.ssv", id="earlier-entry"),
+        pytest.param({"K": 0.3}, {"start_values": {"gain.k": "2"}}, 3.0, "start_values", id="start-value"),
+        pytest.param({"K": 0.3}, {"parameter_set": {"gain.k": 2.0}}, 3.0, "parameter set", id="parameter-set"),
+        pytest.param({"K": 0.3}, {"start_values": {"K": "0.5"}}, 5.0, None, id="start-value-of-the-connector"),
+        pytest.param({"gain.k": 2.0}, {}, 2.0, None, id="connector-without-a-value"),
+    ])
+    def test_the_connection_sets_the_parameter(self, make_ssp, fmus, values, run, expected, overridden):
+        with Simulation(self._ssp(make_ssp, fmus, values), **run) as sim:
+            res = sim.run(5 * H)
+            noted = [w for w in sim.warnings if "has no effect" in w]
+        assert _k_of(res) == pytest.approx(expected, rel=1e-12)
+        if overridden is None:
+            assert noted == []
+        else:
+            (w,) = noted
+            assert overridden in w.split(": the value")[0], w  # where the value came from
+            assert "for gain.k has no effect: the connection K -> gain.k sets it to 3.0 (K = 0.3" in w, w
+
+    def test_params_names_the_connection_as_the_source(self, make_ssp, fmus):
+        from stewart_cosim.inspection import parameter_table
+
+        table = parameter_table(self._ssp(make_ssp, fmus, {"K": 0.3, "gain.k": 2.0}), start_values={"gain.k": 7})
+        entry = table["components"]["gain"]["k"]
+        assert entry["value"] == pytest.approx(3.0, rel=1e-12) and entry["origin"] == "connection"
+        assert entry["source"] == "connection K -> gain.k (K = 0.3 from resources/system.ssv)"
+
+    def test_a_parameter_connector_that_feeds_nothing_takes_a_value_with_a_note(self, fmus, tmp_path, caplog):
+        """OMSimulator's import_export_parameters1 sets foo.F_cref of an empty nested system foo."""
+        foo = System("foo", connectors=[Connector("F", "parameter", "Real")])
+        structure = make_system(_comps(fmus), [("src.y", "gain.u")])
+        structure.system.systems.append(foo)
+        ssp = write_package(tmp_path / "withfoo", structure, _comps(fmus))
+        with caplog.at_level("INFO", logger="cosim.master.parameters"), \
+                Simulation(ssp, start_values={"foo.F": "-55"}) as sim:
+            res = sim.run(5 * H)
+        assert _k_of(res) == pytest.approx(1.0)  # the FMU's start value
+        (w,) = [w for w in sim.warnings if "foo.F" in w]
+        assert w == "start_values: foo.F is a parameter connector connected to no parameter; the value '-55' is " \
+                    "kept for it and sets nothing.", w
+        assert not [r for r in caplog.records if r.levelname == "WARNING" and "foo.F" in r.getMessage()]
+        with pytest.raises(ParameterBindingError, match=r"'foo\.G' names no variable"):
+            Simulation(ssp, start_values={"foo.G": 1.0})
 
 
 def test_numpy_scalars_in_dicts_keep_their_type():
