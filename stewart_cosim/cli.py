@@ -538,7 +538,9 @@ def _cmd_run(args) -> int:
     n = sim.step_index
     if sim.terminated_by is not None:
         _say(f"stopped     {sim.terminated_by}: the run ends there, every row up to it kept")
-    _say(f"done        {n} steps to t = {sim.time:g} s in {t_steps:.2f} s wall "
+    last = "" if sim.terminated_by is None or sim.terminated_by.time == sim.time else \
+        f", and the last row at t = {sim.terminated_by.time:g} s"
+    _say(f"done        {n} steps to t = {sim.time:g} s{last} in {t_steps:.2f} s wall "
          f"({1e6 * t_steps / max(n, 1):.0f} us/step; initialization {t_init:.2f} s)")
     for loop, st in zip(sim.loops, sim.loop_statistics):
         _say(f"loop        {', '.join(loop.components)}: {st.points} points, {st.iterations} iterations "

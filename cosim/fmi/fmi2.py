@@ -19,6 +19,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import logging
+import math
 import weakref
 from collections import deque
 from ctypes import POINTER, byref, c_char_p, c_double, c_int, c_uint
@@ -242,6 +243,20 @@ class FMUInstance:
         except Exception:  # an FMU without the function, or one that refuses the call
             return False
         return status <= 1 and bool(value.value)
+
+    def last_successful_time(self) -> Optional[float]:
+        """After a discarded ``fmi2DoStep``: the time the FMU reached inside the step
+        (``fmi2GetRealStatus(fmi2LastSuccessfulTime)``, FMI 2.0 section 4.2.3), or None
+        when it does not say (the call is missing, refused, or gives no finite number)."""
+        f = self.functions.get("fmi2GetRealStatus")
+        if f is None or self.component is None:
+            return None
+        value = ctypes.c_double(math.nan)
+        try:
+            status = f(self.component, 2, ctypes.byref(value))  # fmi2LastSuccessfulTime
+        except Exception:  # an FMU without the function, or one that refuses the call
+            return None
+        return value.value if status <= 1 and math.isfinite(value.value) else None
 
     def mark_failed(self, status: int) -> None:
         """Move to the FMI state a failing status leaves the instance in."""

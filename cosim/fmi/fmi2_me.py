@@ -339,6 +339,10 @@ class ModelExchangeInstance(FMUInstance):
         """The FMU asked to end the simulation (terminateSimulation) in the last doStep."""
         return getattr(self, "_terminate_request", None) is not None
 
+    def last_successful_time(self) -> Optional[float]:
+        """None: a model-exchange run that the FMU ends stops at the last communication point."""
+        return None
+
     # ------------------------------------------------------------------ lifecycle
     def instantiate(self) -> None:
         """Load the library (FMPy's ``FMU2Model``) and ``fmi2Instantiate`` as model exchange."""

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
 import pathlib
 from ctypes import POINTER, byref, c_bool, c_char_p, c_double, c_int, c_uint
 from typing import Any, Dict, List, Optional, Tuple
@@ -381,6 +382,14 @@ class FMI3Instance(FMUInstance):
     def asks_to_terminate(self) -> bool:
         """``terminateSimulation`` of the last ``fmi3DoStep`` (which the adapter reported as a discard)."""
         return bool(self._step_flags[1].value)
+
+    def last_successful_time(self) -> Optional[float]:
+        """``lastSuccessfulTime`` of the last ``fmi3DoStep``, when it asked to end the simulation
+        (``currentCommunicationPoint + communicationStepSize`` for a step the FMU completed)."""
+        if not self._step_flags[1].value:
+            return None
+        t = self._step_flags[3].value
+        return t if math.isfinite(t) else None
 
     def _fmi2_functions(self) -> Dict[str, Any]:
         f3, inst = self.fmi3, self.component

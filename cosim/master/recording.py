@@ -126,8 +126,9 @@ class Observer:
     initialization, to put non-output variables on the bus), :meth:`attach` (once
     the bus layout is known), :meth:`simulation_initialized` (values at the start
     time, step 0), :meth:`reserve` (before each run of steps),
-    :meth:`step_complete` (after each communication step), :meth:`flush` (after
-    each run of steps), :meth:`simulation_reset` (on :meth:`Simulation.reset`) and
+    :meth:`step_complete` (after each communication step),
+    :meth:`simulation_terminated` (once, when an FMU ended the run inside a step
+    and said the time it reached), :meth:`flush` (after each run of steps), :meth:`simulation_reset` (on :meth:`Simulation.reset`) and
     :meth:`close` (when the simulation ends, also on error).
     """
 
@@ -165,6 +166,12 @@ class Observer:
         """
         for k, t, row in zip(step_indices.tolist(), times.tolist(), rows):
             self.step_complete(k, t, row)
+
+    def simulation_terminated(self, time: float, bus: np.ndarray) -> None:
+        """An FMU ended the run inside a step and reached ``time`` (off the grid, after the
+        last communication point): the values then, the run's last row. Its outputs are
+        read after the discarded step; the other components' are those the bus holds.
+        Recorders keep the row whatever their decimation, as fmpy's ``simulate_fmu`` does."""
 
     def flush(self) -> None:
         """Write out buffered data."""
@@ -256,6 +263,9 @@ class MemoryRecorder(_TableObserver):
             bus.take(self._idx, out=self._data[r], mode="clip")
             self._rows = r + 1
 
+    def simulation_terminated(self, time, bus) -> None:
+        self.step_complete(0, time, bus)  # index 0: kept whatever the decimation
+
     def steps_complete(self, step_indices, times, rows) -> None:
         if self.decimation == 1:
             pick = slice(None)
@@ -330,6 +340,9 @@ class _StreamingRecorder(_TableObserver):
     def step_complete(self, step_index, time, bus) -> None:
         if step_index % self.decimation == 0:
             self._push(time, bus)
+
+    def simulation_terminated(self, time, bus) -> None:
+        self._push(time, bus)
 
     def flush(self) -> None:
         if self.closed or self.layout is None:

@@ -161,12 +161,19 @@ class TerminationRequest:
     """An FMU's request to end the simulation: who, when, and the FMU's last log line."""
 
     component: str
+    #: where the run ends [s]: the time the FMU reached inside the step (fmi2LastSuccessfulTime, FMI 3.0
+    #: lastSuccessfulTime), when it says one later than the step's start, else the step's start
     time: float
+    #: k of the step the FMU ended (the last communication point completed is t_k)
     step_index: int
     message: str = ""
+    #: t_k, the start of that step [s] (``time`` when the FMU said no later time)
+    step_start: Optional[float] = None
 
     def __str__(self) -> str:
+        inside = self.step_start is not None and self.time != self.step_start
         return (f"component {self.component!r} asked to end the simulation at t = {self.time!r} s"
+                + (f", reached inside the step from t = {self.step_start!r} s" if inside else "")
                 + (f" ({self.message})" if self.message else ""))
 
 
@@ -345,7 +352,8 @@ class Simulation(Wiring, Stepping):
         self._k = 0
         self._state = "created"
         #: set when an FMU asked to end the simulation (its doStep discarded with fmi2Terminated): the run
-        #: ended there, cleanly, with every row up to that point
+        #: ended there, cleanly, with every row up to that point, and one more at the time the FMU
+        #: reached inside the step when it says one (fmi2LastSuccessfulTime)
         self.terminated_by: Optional[TerminationRequest] = None
         self._instances: List[FMUInstance] = []
         self._workdir = tempfile.mkdtemp(prefix="cosim-")
@@ -705,11 +713,15 @@ class Simulation(Wiring, Stepping):
             inst.mark_failed(f.status)
             if f.status == 2 and f.function == "fmi2DoStep" and inst.asks_to_terminate():
                 # FMI 2.0 4.2.3: a discarded step with fmi2Terminated is the FMU ending the simulation, not an
-                # error (fmpy stops there too): the rows up to t_k are the run
+                # error: the rows up to t_k are the run, and one more at the time the FMU reached inside the
+                # step when it says (fmi2LastSuccessfulTime), as fmpy's simulate_fmu records it
                 lines = inst.log_lines()
-                self.terminated_by = TerminationRequest(inst.name, self.time_of(f.k), f.k,
-                                                        lines[-1] if lines else "")
-                _log.info("component %s asked to end the simulation at t = %r s", inst.name, self.time_of(f.k))
+                t_k = self.time_of(f.k)
+                t_last = self._final_row(inst, f.k)
+                self.terminated_by = TerminationRequest(inst.name, t_k if t_last is None else t_last, f.k,
+                                                        lines[-1] if lines else "", step_start=t_k)
+                _log.info("component %s asked to end the simulation at t = %r s", inst.name,
+                          self.terminated_by.time)
                 for o in self._observers:
                     o.flush()
                 return self.time
@@ -724,6 +736,30 @@ class Simulation(Wiring, Stepping):
         for o in self._observers:
             o.flush()
         return self.time
+
+    def _final_row(self, inst: FMUInstance, k: int) -> Optional[float]:
+        """After ``inst`` ended the run inside the step from t_k: the time it reached, if later than t_k.
+
+        Its outputs are read onto the bus (the others' stay as the bus holds them) and the
+        observers get the row (:meth:`Observer.simulation_terminated`). None, and no row,
+        when the FMU does not say a time in (t_k, t_k+1] or its outputs cannot be read.
+        """
+        t_k, t_next = self.time_of(k), self.time_of(k + 1)
+        t_last = inst.last_successful_time()
+        if t_last is None or not t_k < t_last <= t_next + 1e-9 * self.step_size:
+            if t_last is not None and t_last != t_k:
+                _log.info("component %s: fmi2LastSuccessfulTime = %r s is outside the step from t = %r s to %r s; "
+                          "no row at it", inst.name, t_last, t_k, t_next)
+            return None
+        try:
+            self._fetch(self._ports[inst.name], k + 1)
+        except _Failed:
+            _log.info("component %s: its outputs cannot be read after it ended the run; no row at t = %r s",
+                      inst.name, t_last)
+            return None
+        for o in self._observers:
+            o.simulation_terminated(t_last, self._bus)
+        return t_last
 
     def steps_until(self, time: float) -> int:
         """Number of steps from t_k to the first communication point at or after ``time``.
