@@ -26,12 +26,14 @@ from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
 from pathlib import Path
 from typing import Optional
 
-__all__ = ["KERNEL_SOURCE", "KernelUnavailable", "cache_dir", "build_kernel", "load_kernel", "SkPlan", "SkPort",
+__all__ = ["KERNEL_SOURCE", "KERNEL_HEADER", "KernelUnavailable", "cache_dir", "build_kernel", "load_kernel", "SkPlan", "SkPort",
            "SkDiscrete", "FUNCTIONS", "kernel_enabled"]
 
 _log = logging.getLogger("cosim.master.kernel")
 
 KERNEL_SOURCE = Path(__file__).with_name("stepping_kernel.c")
+#: its plan's structures and entry points (also compiled into exported FMUs, :mod:`cosim.master.container`)
+KERNEL_HEADER = Path(__file__).with_name("stepping_kernel.h")
 #: the ABI version the source declares (``sk_version()``)
 VERSION = 1
 #: function codes of ``sk_plan.fail_function``
@@ -83,7 +85,8 @@ def build_kernel(out_dir: Optional[os.PathLike] = None) -> Path:
     """
     from cosim.fmi.compile import compile_shared
 
-    return compile_shared([KERNEL_SOURCE], Path(out_dir) if out_dir is not None else cache_dir(), "stepping_kernel")
+    return compile_shared([KERNEL_SOURCE], Path(out_dir) if out_dir is not None else cache_dir(), "stepping_kernel",
+                          include_dirs=[KERNEL_HEADER.parent])
 
 
 _lock = threading.Lock()

@@ -5,7 +5,9 @@
  * Python (cosim/master.py) stays the orchestrator: it reads the SSP, instantiates and
  * initializes the FMUs, resolves value references and the connection map, records and
  * reports errors. It hands this file one plan (sk_plan: the bus, one sk_port per FMU in
- * stepping order, the time grid) and calls sk_run(plan, k0, k1) for a run of steps.
+ * stepping order, the time grid; declared in stepping_kernel.h) and calls sk_run(plan, k0, k1)
+ * for a run of steps. An exported FMU (fmu_container.c) builds the same plan in C and also
+ * calls sk_push and sk_fetch, one port's exchange, for its initialization.
  *
  * The arithmetic is the Python loop's, operation for operation, so the results are the
  * same bits:
@@ -25,86 +27,9 @@
  *
  * Written for stewart-cosim; depends on nothing but the C library.
  */
-#include <stddef.h>
-#include <stdint.h>
 #include <string.h>
 
-#if defined(_WIN32)
-#define SK_EXPORT __declspec(dllexport)
-#else
-#define SK_EXPORT __attribute__((visibility("default")))
-#endif
-
-#define SK_VERSION 1
-
-typedef int (*sk_set_real)(void *, const unsigned int *, size_t, const double *);
-typedef int (*sk_get_real)(void *, const unsigned int *, size_t, double *);
-typedef int (*sk_set_int)(void *, const unsigned int *, size_t, const int *);
-typedef int (*sk_get_int)(void *, const unsigned int *, size_t, int *);
-typedef int (*sk_do_step)(void *, double, double, int);
-
-/* a run of Integer or Boolean connections of one FMU (inputs) or its discrete outputs */
-typedef struct {
-    sk_set_int set;           /* fmi2SetInteger / fmi2SetBoolean (inputs) */
-    sk_get_int get;           /* fmi2GetInteger / fmi2GetBoolean (outputs) */
-    int boolean;              /* inputs: values are first mapped to 0/1 */
-    size_t n;
-    const unsigned int *vr;
-    const intptr_t *src;      /* inputs: bus slot of each value */
-    intptr_t offset;          /* outputs: first bus slot (consecutive) */
-    int *buf;
-} sk_discrete;
-
-typedef struct {
-    int index;                /* the FMU's index in the master's list (for messages) */
-    void *component;
-    sk_set_real set_real;
-    sk_get_real get_real;
-    sk_do_step do_step;
-    /* Real inputs: n_in values, from bus slots in_src into in_buf, or (in_src == NULL)
-       straight from the bus at in_offset */
-    size_t n_in;
-    const unsigned int *in_vr;
-    const intptr_t *in_src;
-    intptr_t in_offset;
-    double *in_buf;
-    const double *factor;     /* NULL: no linear transformation */
-    const double *offset;
-    /* Real outputs: n_out values into the bus at out_offset */
-    size_t n_out;
-    const unsigned int *out_vr;
-    intptr_t out_offset;
-    /* Integer and Boolean inputs (at most one run each) and outputs */
-    size_t n_disc_in, n_disc_out;
-    sk_discrete *disc_in;
-    sk_discrete *disc_out;
-} sk_port;
-
-enum { SK_SET_REAL = 1, SK_DO_STEP, SK_GET_REAL, SK_SET_INTEGER, SK_SET_BOOLEAN, SK_GET_INTEGER, SK_GET_BOOLEAN };
-
-typedef struct {
-    int version;
-    int jacobi;               /* 0: Gauss-Seidel (ports in stepping order), 1: Jacobi */
-    size_t n_ports;
-    sk_port *ports;
-    double *bus;
-    size_t n_bus;
-    double h;
-    /* the time grid: t_k = (a + k b) / den when times == NULL, else times[k - k0] */
-    int64_t a, b, den;
-    const double *times;
-    /* observers: the bus after every stride-th step (k % stride == 0) goes to the next
-       row of record (n_bus doubles), with its step index and time; 0 rows: no record */
-    int64_t stride;
-    size_t record_rows;
-    double *record;
-    int64_t *record_k;
-    double *record_t;
-    size_t rows;              /* out: rows written by the last sk_run */
-    /* out: the failed call */
-    int fail_port, fail_function, fail_status;
-    int64_t fail_k;
-} sk_plan;
+#include "stepping_kernel.h"
 
 static double time_of(const sk_plan *p, int64_t k, int64_t k0)
 {
@@ -112,7 +37,7 @@ static double time_of(const sk_plan *p, int64_t k, int64_t k0)
     return (double)(p->a + k * p->b) / (double)p->den;
 }
 
-static int push(sk_plan *p, sk_port *q)
+SK_EXPORT int sk_push(sk_plan *p, sk_port *q)
 {
     double *bus = p->bus;
     if (q->n_in) {
@@ -144,7 +69,7 @@ static int push(sk_plan *p, sk_port *q)
     return 0;
 }
 
-static int fetch(sk_plan *p, sk_port *q)
+SK_EXPORT int sk_fetch(sk_plan *p, sk_port *q)
 {
     if (q->n_out) {
         int s = q->get_real(q->component, q->out_vr, q->n_out, p->bus + q->out_offset);
@@ -181,17 +106,17 @@ SK_EXPORT int64_t sk_run(sk_plan *p, int64_t k0, int64_t k1)
         if (!p->jacobi) {
             for (size_t i = 0; i < p->n_ports; i++) {
                 sk_port *q = &p->ports[i];
-                int code = push(p, q);
+                int code = sk_push(p, q);
                 if (code) { fail(p, q, code, k); return k; }
                 int s = q->do_step(q->component, t, h, 1);
                 if (s > 1) { fail(p, q, (SK_DO_STEP << 8) | s, k); return k; }
-                code = fetch(p, q);
+                code = sk_fetch(p, q);
                 if (code) { fail(p, q, code, k + 1); return k; }
             }
         } else {
             for (size_t i = 0; i < p->n_ports; i++) {
                 sk_port *q = &p->ports[i];
-                int code = push(p, q);
+                int code = sk_push(p, q);
                 if (code) { fail(p, q, code, k); return k; }
             }
             for (size_t i = 0; i < p->n_ports; i++) {
@@ -201,7 +126,7 @@ SK_EXPORT int64_t sk_run(sk_plan *p, int64_t k0, int64_t k1)
             }
             for (size_t i = 0; i < p->n_ports; i++) {
                 sk_port *q = &p->ports[i];
-                int code = fetch(p, q);
+                int code = sk_fetch(p, q);
                 if (code) { fail(p, q, code, k + 1); return k; }
             }
         }
