@@ -63,6 +63,7 @@ from stewart_cosim.build import FMU_SOURCES, BuildError
 from cosim.analysis.cluster import ClusterError
 from cosim.errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
                           UnknownVariableError)
+from cosim.master.container import ExportError
 from cosim.master.recording import MemoryRecorder
 from stewart_cosim.system import DEFAULT_BUILD, PACKAGE_NAME
 
@@ -96,6 +97,8 @@ EXIT_CODES: List[Tuple[type, int, str, str]] = [
      "Building needs pythonfmu 0.7.0 and a C compiler for the FMUs' binary (without one the build warns and "
      "keeps pythonfmu's, Python hosts only); see fmus/README.md."),
     (ClusterError, 10, "the Dask cluster could not run the work", ""),
+    (ExportError, 9, "the system cannot be exported as one FMU",
+     "`stewart-cosim export` runs compiled C FMUs only: use the native components (ssp/native.ssd)."),
     (CosimError, 9, "the co-simulation failed", "See the message above."),
 ]
 
@@ -143,7 +146,7 @@ COMMANDS: List[Callable[[Any], argparse.ArgumentParser]] = []
 
 #: Modules imported by :func:`build_parser`; each defines ``add_parser(subparsers)`` for its own
 #: subcommand(s). This is the hook for subcommands that live with their code elsewhere.
-COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli"]
+COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli", "stewart_cosim.export"]
 
 
 def register(add_parser: Callable[[Any], argparse.ArgumentParser]) -> Callable[[Any], argparse.ArgumentParser]:
