@@ -238,6 +238,42 @@ def test_the_c_host_takes_a_multiple_step(run_host, extracted, exported, work, o
     _same("C host, doStep 2 h", ours, table, list(table), rows=slice(2, None, 2))
 
 
+@pytest.fixture(scope="module")
+def vendor_system(work, native_fmus) -> Path:
+    """``ssp/vendor_controller.ssd`` with the native plant and excitation: its controller (LADRCVendor, native)
+    names its variables y[i]/u[i] and gives forces in mN, converted by LinearTransformations (factor 0.001)."""
+    from cosim.ssp import pack_ssp
+    from stewart_cosim.native_fmus import build_native_fmu
+    from stewart_cosim.system import SSP_SOURCE
+
+    ssd = (SSP_SOURCE / "vendor_controller.ssd").read_text()
+    assert ssd.count("LinearTransformation") >= 6
+    ssd = ssd.replace('source="resources/StewartPlatform.fmu"', 'source="resources/StewartPlatformNative.fmu"')
+    ssd = ssd.replace('source="resources/BaseExcitation.fmu"', 'source="resources/BaseExcitationNative.fmu"')
+    files = {"SystemStructure.ssd": ssd.encode(), **native_fmus,
+             "resources/LADRCVendor.fmu": build_native_fmu("LADRCVendor", work / "fmus")}
+    files.update({p.relative_to(SSP_SOURCE).as_posix(): p for p in SSP_SOURCE.rglob("*.ssv")})
+    return pack_ssp(work / "vendor_native.ssp", files=files)
+
+
+@pytest.mark.parametrize("case", ["jacobi", "linear-transformations"])
+def test_other_schemes_and_wirings_give_our_masters_numbers(case, system, vendor_system, work):
+    """Jacobi inside, and connections with a LinearTransformation (mN -> N): fmpy's run of the FMU equals our
+    master's run of the same system, bit for bit."""
+    import fmpy
+
+    import cosim
+    from cosim.master.container import export_fmu
+
+    ssp, scheme = (system, "jacobi") if case == "jacobi" else (vendor_system, None)
+    report = export_fmu(ssp, work / f"{case.replace('-', '_')}.fmu", scheme=scheme, build_dir=work / "build")
+    ref = cosim.simulate_ssp(ssp, stop_time=STOP, step_size=H, scheme=scheme)
+    _check_moves(ref)
+    res = fmpy.simulate_fmu(str(report.path), stop_time=STOP, output_interval=H)
+    assert report.scheme == (scheme or "gauss-seidel")
+    _same(f"fmpy, {case}", ref, res, report.outputs)
+
+
 # --------------------------------------------------------------------------- libcosim
 OSP_SSD = """<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
