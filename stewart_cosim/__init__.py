@@ -15,6 +15,8 @@ of the platform) and on the platform's physics and control (``stewart_model``,
 - :mod:`stewart_cosim.broadband` - the random-multisine frequency response;
 - :mod:`stewart_cosim.experiments` - reproduce the paper, regress against the
   references, the analytic loop;
+- :mod:`stewart_cosim.independent` - the MuJoCo model of the platform and its
+  transmissibility (optional: needs ``mujoco``);
 - :mod:`stewart_cosim.cli` - the ``stewart-cosim`` command.
 """
 from cosim import __version__

@@ -51,6 +51,8 @@ class Settings:
     #: applied to every run after the paper's parameter sets; the analytic predictions and the
     #: report's numbers use the plant and controller model they give
     start_values: Dict[str, Any] = field(default_factory=dict)
+    #: run the independent MuJoCo transmissibility check (where ``mujoco`` imports; else the report leaves it out)
+    mujoco: bool = True
 
 
 #: the only start values a reproduction takes: the plant's parameters and the controller's
@@ -61,7 +63,7 @@ START_VALUE_PREFIXES = ("plant.", "controller.model.")
 # --------------------------------------------------------------------------- tasks (run on workers)
 @dataclass(frozen=True)
 class _Task:
-    kind: str  # "sine" or "time"
+    kind: str  # "sine", "time" or "mujoco"
     key: Tuple
     ssp: str
     parameter_sets: Tuple[str, ...]
@@ -71,10 +73,17 @@ class _Task:
     stop_time: float = 0.0
     output: Tuple[str, ...] = ()
     step_size: Optional[float] = None
+    axis: int = 0  #: the MuJoCo check's base axis
+    platform: Any = None  #: the MuJoCo check's platform
 
 
 def _run(task: _Task):
     t0 = time.perf_counter()
+    if task.kind == "mujoco":
+        from stewart_cosim.independent.transmissibility import compare, mujoco_transmissibility
+
+        point = mujoco_transmissibility(task.platform, task.axis, task.w)
+        return task.key, compare(task.platform, point), time.perf_counter() - t0
     if task.kind == "sine":
         job = _SineJob(task.ssp, BASE_X, PAYLOAD_X, "excitation", task.amplitude, 1, list(task.parameter_sets),
                        dict(task.start_values), None, None, 2, 2e-5, 60.0)
@@ -90,7 +99,7 @@ def _run(task: _Task):
 
 def _label(task: _Task) -> str:
     """A task's name in messages: ``fig6 passive 3 (w = 10 rad/s)``, ``fig8 closed``."""
-    return " ".join(str(k) for k in task.key) + (f" (w = {task.w:g} rad/s)" if task.kind == "sine" else "")
+    return " ".join(str(k) for k in task.key) + (f" (w = {task.w:g} rad/s)" if task.kind in ("sine", "mujoco") else "")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -232,8 +241,18 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
                                {**common, "plant.solver.mode": "nonlinear"},
                                stop_time=r.stop_time if fig == "fig8" else 1.0,
                                output=out_vars))
+    mujoco_ran = s.mujoco and _mujoco_available()
+    if mujoco_ran:
+        from stewart_cosim.independent.transmissibility import FREQUENCIES
+
+        tasks += [_Task("mujoco", ("mujoco", axis, i), ssp, (), {}, float(x), axis=axis, platform=plant)
+                  for axis in MUJOCO_AXES for i, x in enumerate(FREQUENCIES)]
+
+
     # longest first, for a balanced pool
     def cost(k):  # rough seconds of work, to start the longest first
+        if k.kind == "mujoco":
+            return 3.0
         if k.kind == "sine":
             return 6.0 / max(k.w, 1.0) + 1.0
         steps = k.stop_time / (k.step_size or 5e-4)
@@ -284,6 +303,7 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
                                    for n, v in continuous_hf.items() if n != "passive"}
     res["passive"] = passive_facts(plant)
     res["vs_passive"] = _vs_passive(loops, dense, w_dense)
+    res["mujoco"] = _mujoco(by_key, mujoco_ran, s.mujoco)
     res["claims"] = _claims(res, dense, w_dense)
     timing["analysis"] = time.perf_counter() - t
 
@@ -299,6 +319,37 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     (out / "report.md").write_text(report, encoding="utf-8")
     (out / "report.html").write_text(_html(report), encoding="utf-8")
     return res
+
+
+#: the MuJoCo check's base axes: x and pitch (translation and rotation)
+MUJOCO_AXES = (0, 4)
+#: the column difference (relative to the driven output) the MuJoCo check is held to; see
+#: ``tests/independent/test_mujoco_agreement.py`` for what it measures
+MUJOCO_BAND = 1e-3
+_AXIS_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+def _mujoco_available() -> bool:
+    from stewart_cosim.independent.transmissibility import available
+
+    return available()
+
+
+def _mujoco(by_key, ran: bool, asked: bool) -> dict:
+    """The MuJoCo check's points (``ran``), or why there are none."""
+    if not ran:
+        return {"ran": False, "reason": "not installed (pip install mujoco)" if asked else "not asked for (--no-mujoco)"}
+    pts = [v for k, v in by_key.items() if k[0] == "mujoco"]
+    pts.sort(key=lambda p: (p["axis"], p["w_rad_s"]))
+    worst = max(pts, key=lambda p: p["column_rel_error"])
+    return {"ran": True, "points": pts, "max_column_rel_error": worst["column_rel_error"],
+            "worst_at": {"axis": _AXIS_NAMES[worst["axis"]], "w_rad_s": worst["w_rad_s"]},
+            "max_abs_dB": max(abs(p["mujoco_dB"] - p["ours_dB"]) for p in pts),
+            "max_abs_deg": max(abs((p["mujoco_phase_deg"] - p["ours_phase_deg"] + 180.0) % 360.0 - 180.0) for p in pts),
+            "band": MUJOCO_BAND, "within_band": worst["column_rel_error"] < MUJOCO_BAND,
+            "what": "passive platform, base sine along x and pitch, all six payload outputs fitted for their steady "
+                    "state in MuJoCo (stewart_cosim.independent.transmissibility), against the linearised continuous "
+                    "plant; column_rel_error = max |T_mujoco - T_ours| over the six outputs / |T_ours| of the driven one"}
 
 
 def _vs_passive(loops, dense, w_dense) -> dict:
@@ -609,7 +660,7 @@ def _claims(res, dense, w_dense) -> List[dict]:
                   f"{pf['plateau']:+.3f} times the base motion) instead of falling with frequency; the same "
                   f"platform with massless legs gives {ml['300']:.1f}, {ml['1000']:.1f} and {ml['3000']:.1f} dB at "
                   f"300, 1000 and 3000 rad/s (20 dB per decade above k/c = {pf['damper_corner_rad_s']:.0f} rad/s, "
-                  "where the dampers carry the base motion)")
+                  "where the dampers carry the base motion)" + _mujoco_plateau(res["mujoco"]))
     # resonance peaks disappear
     txt, ok = [], True
     for n in ("ladrc_100_100", "ladrc_500_100", "ladrc_500_500"):
@@ -677,6 +728,16 @@ def _claims(res, dense, w_dense) -> List[dict]:
             f"{res['fig9']['x0.2']['spectral_radius']:.4f} against {res['fig9']['x1']['spectral_radius']:.4f}) "
             "and rejects less")
     return rows
+
+
+def _mujoco_plateau(m) -> str:
+    """What MuJoCo says of the plateau, for the claim it bears on ("" when it did not run)."""
+    if not m["ran"]:
+        return ""
+    hf = [p for p in m["points"] if p["axis"] == 0 and p["w_rad_s"] >= 1000.0]
+    return ("; MuJoCo, an independent multibody model of the same platform, gives the plateau too: "
+            + ", ".join(f"{p['mujoco_dB']:.2f} dB at {p['w_rad_s']:g} rad/s (ours {p['ours_dB']:.2f})" for p in hf)
+            + " (section 'Independent check: MuJoCo')")
 
 
 # --------------------------------------------------------------------------- figures and report
@@ -831,6 +892,25 @@ def _span(values, scale: float, spec: str) -> str:
     return lo if lo == hi else f"{lo} to {hi}"
 
 
+def _mujoco_section(m) -> List[str]:
+    L = ["## Independent check: MuJoCo\n",
+         "The passive platform built in MuJoCo from the same parameters (payload on a free joint, legs on ball and "
+         "slide joints, the loops closed by equality constraints; MuJoCo's multibody algorithms do the dynamics, "
+         "none of our equations enter), its base driven by a sine along x and along pitch, the six payload outputs "
+         "fitted for their steady state (`stewart_cosim/independent/transmissibility.py`), against the "
+         "transmissibility of our linearised continuous plant. Column difference: the largest |T_MuJoCo - T_ours| "
+         f"over the six outputs, relative to |T_ours| of the driven output; held to {m['band']:g}.\n",
+         "| base axis | w [rad/s] | MuJoCo [dB] | ours [dB] | MuJoCo [deg] | ours [deg] | column difference |",
+         "|---|---|---|---|---|---|---|"]
+    for p in m["points"]:
+        L.append(f"| {_AXIS_NAMES[p['axis']]} | {p['w_rad_s']:g} | {p['mujoco_dB']:.4f} | {p['ours_dB']:.4f} | "
+                 f"{p['mujoco_phase_deg']:.3f} | {p['ours_phase_deg']:.3f} | {p['column_rel_error']:.1e} |")
+    L.append(f"\nLargest column difference {m['max_column_rel_error']:.1e} ({m['worst_at']['axis']} at "
+             f"{m['worst_at']['w_rad_s']:g} rad/s), {'within' if m['within_band'] else '**outside**'} the band; "
+             f"magnitudes within {m['max_abs_dB']:.1e} dB, phases within {m['max_abs_deg']:.1e} deg.\n")
+    return L
+
+
 def _report(res) -> str:
     L = []
     p = res["provenance"]
@@ -842,8 +922,9 @@ def _report(res) -> str:
              "exact discrete LADRC). The analytic loop uses the same exact discretisation of the linearised plant "
              "(`DiscreteLinearPlant`) that the plant FMU steps with, so the cross-check below tests the master, the "
              "coupling and the controller, not the plant; the plant's discretisation has its own check against an "
-             "ODE solver (`tests/unit/test_linearize.py`) and the plant model against MuJoCo "
-             "(`tests/independent`).\n")
+             "ODE solver (`tests/unit/test_linearize.py`)"
+             + (" and the plant model against MuJoCo (section 'Independent check: MuJoCo')" if res["mujoco"]["ran"]
+                else "") + ".\n")
     L.append(f"Plant and controller model: {p.get('models', 'the calibrated platform')}"
              + (f", with {', '.join(f'{k} = {v}' for k, v in p['settings']['start_values'].items())}"
                 if p.get("settings", {}).get("start_values") else "") + ".\n")
@@ -868,6 +949,8 @@ def _report(res) -> str:
     for n, c in res["crosscheck"].items():
         L.append(f"| {n} | {c['points_compared']} | {c['max_abs_dB']:.2e} | {c['max_abs_deg']:.2e} |")
     L.append("")
+    if res["mujoco"]["ran"]:
+        L += _mujoco_section(res["mujoco"])
     f7 = res["fig7"]
     L.append("## Fig. 7: sine 0.1 mm at 60.6 rad/s\n")
     L.append("![Fig. 7](fig7.png)\n")

@@ -1,6 +1,6 @@
 """Independent check of ``stewart_model``'s plant dynamics against MuJoCo.
 
-The MuJoCo model (``mujoco_stewart.py``) is built from the platform parameters only:
+The MuJoCo model (:mod:`stewart_cosim.independent.mujoco_stewart`) is built from the platform parameters only:
 payload on a free joint, twelve leg bodies on ball and slide joints, the six loops
 closed by ``connect`` equality constraints; MuJoCo's own multibody algorithms do the
 dynamics. What is compared, and the bands (measured values in the docstrings):
@@ -12,7 +12,11 @@ dynamics. What is compared, and the bands (measured values in the docstrings):
   MuJoCo's mass matrix, bias forces and constraint Jacobian);
 * free responses after an initial payload offset (nonlinear models, 0.3 s);
 * responses to a prescribed sine base acceleration in x and in pitch (0.3 s):
-  these exercise the base-coupling terms, which the fixed-base checks do not.
+  these exercise the base-coupling terms, which the fixed-base checks do not;
+* the passive transmissibility, base x and base pitch to all six payload outputs, at
+  eight frequencies from 1 to 3000 rad/s (the resonances and the plateau), by MuJoCo
+  sine drives fitted for their steady state
+  (:mod:`stewart_cosim.independent.transmissibility`), against our linearised plant.
 
 Where the two differ at all, the difference is MuJoCo's loop-closure softness
 (solref time constant 1e-4 s): it shrinks as the time constant squared
@@ -27,7 +31,7 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from mujoco_stewart import TIMECONST, MujocoStewart, cardan_from_matrix, softness_study  # noqa: E402
+from stewart_cosim.independent.mujoco_stewart import TIMECONST, MujocoStewart, cardan_from_matrix, softness_study  # noqa: E402
 from stewart_model import BaseMotion, Dynamics, Platform  # noqa: E402
 from stewart_model.integrate import rk4_step  # noqa: E402
 from stewart_model.kinematics import inverse_kinematics  # noqa: E402
@@ -327,3 +331,51 @@ def test_base_motion_response(platform, case):
     print(msg)
     assert r.base_tracking_error < 1e-6, msg
     assert dt_rel < RESPONSE_BAND and dr_rel < RESPONSE_BAND, msg
+
+
+# ---------------------------------------------------------------------- transmissibility
+from stewart_cosim.independent import transmissibility as mjt  # noqa: E402
+from stewart_cosim.experiments.passive import plateau  # noqa: E402
+
+#: column difference relative to the driven output's magnitude; measured 2.8e-7 to 2.0e-4
+#: (the worst: pitch at 60.6 rad/s, on the lightly damped x mode through the x+theta
+#: coupling; every other point <= 2.8e-5): the band is 5x the worst point
+TRANSMISSIBILITY_BAND = 1e-3
+
+
+@pytest.fixture(scope="module")
+def mujoco_modes(platform):
+    return mjt._eigenvalues(platform)
+
+
+TRANSMISSIBILITY_CASES = [(axis, w) for axis in (0, 4) for w in mjt.FREQUENCIES]
+
+
+@pytest.mark.parametrize("axis, w", TRANSMISSIBILITY_CASES,
+                         ids=[f"{'x' if a == 0 else 'theta'}-{w:g}rad/s" for a, w in TRANSMISSIBILITY_CASES])
+def test_moving_base_transmissibility(platform, mujoco_modes, axis, w):
+    """MuJoCo's passive transmissibility column at one frequency equals our linearised plant's."""
+    point = mjt.mujoco_transmissibility(platform, axis, w, _modes=mujoco_modes)
+    c = mjt.compare(platform, point)
+    msg = (f"\naxis {axis} at {w:g} rad/s: MuJoCo {c['mujoco_dB']:.5f} dB {c['mujoco_phase_deg']:.4f} deg, ours "
+           f"{c['ours_dB']:.5f} dB {c['ours_phase_deg']:.4f} deg; column difference {c['column_rel_error']:.3g} "
+           f"(band {TRANSMISSIBILITY_BAND:g}); fit residual {c['fit_residual']:.2g}, base tracking "
+           f"{c['base_tracking_error']:.2g}, {c['simulated_s']:g} s simulated")
+    print(msg)
+    assert point.base_tracking_error < 1e-5, msg
+    assert c["column_rel_error"] < TRANSMISSIBILITY_BAND, msg
+
+
+def test_plateau_reached_in_mujoco(platform, mujoco_modes):
+    """At 3000 rad/s MuJoCo's x transmissibility sits on the plateau C A B_a of our model (-10.6 dB),
+    within what the remaining roll-off towards it leaves (ours at 3000 rad/s against the limit)."""
+    point = mjt.mujoco_transmissibility(platform, 0, 3000.0, _modes=mujoco_modes)
+    lin = linearize(Dynamics(platform))
+    limit = plateau(lin)
+    ours = mjt.analytic_transmissibility(platform, 0, [3000.0])[0, 0]
+    left = abs(ours - limit)
+    msg = (f"\nMuJoCo at 3000 rad/s: {point.T[0].real:+.6f} {point.T[0].imag:+.6f}j; plateau {limit:+.6f}; "
+           f"ours {ours.real:+.6f} {ours.imag:+.6f}j")
+    print(msg)
+    assert abs(point.T[0] - limit) < left + TRANSMISSIBILITY_BAND * abs(limit), msg
+    assert point.T[0].real < 0  # antiphase: the legs' inertia, not the springs

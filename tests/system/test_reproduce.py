@@ -79,7 +79,7 @@ def lighter_stators(default_ssp, tmp_path_factory):
     """The same reproduction with the stators at half their mass (``--set plant.leg.lower.mass=0.58``)."""
     out = tmp_path_factory.mktemp("reproduce_light")
     code = main(["reproduce", str(default_ssp), "--out", str(out), "--points", "4", "--serial", "--no-nonlinear-check",
-                 "--no-progress", "--set", "plant.leg.lower.mass=0.58"])
+                 "--no-progress", "--no-mujoco", "--set", "plant.leg.lower.mass=0.58"])
     assert code == 0
     return out, json.loads((out / "results.json").read_text())
 
@@ -113,3 +113,26 @@ def test_reproduce_refuses_a_start_value_outside_the_plant(default_ssp, tmp_path
     err = capsys.readouterr().err
     assert "controller.omega_c" in err and "plant.*" in err and "controller.model.*" in err
     assert not (tmp_path / "results.json").exists()
+
+
+def test_the_mujoco_check_is_cited_when_it_ran(reproduced):
+    """With MuJoCo installed the report runs the independent transmissibility check and quotes its numbers."""
+    pytest.importorskip("mujoco")
+    out, r = reproduced
+    m = r["mujoco"]
+    assert m["ran"] is True and m["within_band"] is True
+    assert {p["axis"] for p in m["points"]} == {0, 4} and len(m["points"]) == 16
+    assert min(p["w_rad_s"] for p in m["points"]) == 1.0 and max(p["w_rad_s"] for p in m["points"]) == 3000.0
+    report = (out / "report.md").read_text()
+    assert "## Independent check: MuJoCo" in report
+    assert f"Largest column difference {m['max_column_rel_error']:.1e}" in report
+    hf = next(p for p in m["points"] if p["axis"] == 0 and p["w_rad_s"] == 3000.0)
+    assert f"{hf['mujoco_dB']:.2f} dB at 3000 rad/s (ours {hf['ours_dB']:.2f})" in report
+    assert abs(hf["mujoco_dB"] - r["passive"]["plateau_dB"]) < 0.05  # on the plateau
+
+
+def test_the_mujoco_claim_is_left_out_when_it_did_not_run(lighter_stators):
+    """Without the check (--no-mujoco, or mujoco not installed) the report says nothing of MuJoCo."""
+    out, r = lighter_stators
+    assert r["mujoco"]["ran"] is False and r["mujoco"]["reason"]
+    assert "MuJoCo" not in (out / "report.md").read_text()

@@ -502,6 +502,8 @@ class MujocoStewart:
         sample_dt: float,
         base_acceleration=None,
         Fa=None,
+        base_velocity0=None,
+        track_every: int = 1,
     ) -> Response:
         """Integrate from a payload offset (at rest) and sample the payload pose.
 
@@ -520,13 +522,22 @@ class MujocoStewart:
             corrected by ``M_b`` times the shortfall.
         Fa : (6,) array_like or None
             Constant leg forces [N] on the slide joints (positive extends).
+        base_velocity0 : (6,) array_like or None
+            Initial base pose rates (Cardan rates for the rotations), the payload at
+            rest and the legs' velocities consistent with both (:meth:`set_state`):
+            ``a sin(w t)`` has no drift if it starts with the rate ``a w``.
+        track_every : int
+            Check the corrected base force every ``track_every`` samples (one extra
+            ``mj_forward``; ``Response.base_tracking_error`` is the largest error seen).
         """
         m, d = self.model, self.data
         dt = m.opt.timestep
         every = int(round(sample_dt / dt))
         assert abs(every * dt - sample_dt) < 1e-12 * sample_dt
         n_samples = int(round(duration / sample_dt)) + 1
-        self.set_state(payload_pose0)
+        if base_velocity0 is not None and not self.moving_base:
+            raise ValueError("base_velocity0 needs moving_base=True")
+        self.set_state(payload_pose0, base_rates=base_velocity0)
         fa = np.zeros(6) if Fa is None else np.asarray(Fa, float)
         if base_acceleration is not None and not self.moving_base:
             raise ValueError("base_acceleration needs moving_base=True")
@@ -551,7 +562,7 @@ class MujocoStewart:
                     mujoco.mj_copyData(scratch, m, d)
                     mujoco.mj_forward(m, scratch)
                     d.qfrc_applied[self.base_v] += Mb * (a_des - scratch.qacc[self.base_v])
-                    if j == 0:  # spot check of the corrected force, once per sample
+                    if j == 0 and k % track_every == 0:  # spot check of the corrected force
                         mujoco.mj_copyData(scratch, m, d)
                         mujoco.mj_forward(m, scratch)
                         track_err = max(track_err, float(np.max(np.abs(scratch.qacc[self.base_v] - a_des))))
