@@ -8,20 +8,17 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Mapping, Optional
+from typing import Any, List, Mapping, Optional, Sequence
 
 import numpy as np
 
 from cosim.analysis.frequency import FRF
 from cosim.analysis.metrics import h1_estimate
 
-__all__ = ["broadband"]
+__all__ = ["broadband", "broadband_outputs"]
 
 
-def broadband(ssp, input: str, output: str, *, w_min: float = 2.0, w_max: float = 1000.0, rms: float = 1e-5,
-              lines: int = 200, seed: int = 1, periods: int = 4, settle_periods: int = 1, source: str = "excitation",
-              axis: Optional[int] = None, parameter_set=None, start_values: Optional[Mapping[str, Any]] = None,
-              step_size: Optional[float] = None, scheme: Optional[str] = None) -> FRF:
+def broadband(ssp, input: str, output: str, **kwargs) -> FRF:
     """Broadband frequency response by a periodic random multisine and the H1 estimate.
 
     The source plays a multisine of ``lines`` lines between ``w_min`` and ``w_max``
@@ -29,7 +26,20 @@ def broadband(ssp, input: str, output: str, *, w_min: float = 2.0, w_max: float 
     periods the run goes on for ``periods`` more; Welch averaging with one period
     per segment and a rectangular window puts the frequency bins exactly on the
     multisine's lines, so there is no leakage. Returned are the excited lines:
-    ``H = S_uy / S_uu`` and the coherence.
+    ``H = S_uy / S_uu`` and the coherence. The keywords are those of :func:`broadband_outputs`.
+    """
+    return broadband_outputs(ssp, input, [output], **kwargs)[0]
+
+
+def broadband_outputs(ssp, input: str, outputs: Sequence[str], *, w_min: float = 2.0, w_max: float = 1000.0,
+                      rms: float = 1e-5, lines: int = 200, seed: int = 1, periods: int = 4, settle_periods: int = 1,
+                      source: str = "excitation", axis: Optional[int] = None, parameter_set=None,
+                      start_values: Optional[Mapping[str, Any]] = None, step_size: Optional[float] = None,
+                      scheme: Optional[str] = None) -> List[FRF]:
+    """:func:`broadband` for several outputs of one run: one :class:`FRF` per output, in their order.
+
+    One run excites every line at once, so a column of a MIMO frequency response
+    (one input, all outputs read) costs one run.
     """
     from cosim.master.simulation import Simulation
 
@@ -52,15 +62,19 @@ def broadband(ssp, input: str, output: str, *, w_min: float = 2.0, w_max: float 
     sv[f"{source}.random.period"] = P
     t0 = time.perf_counter()
     with Simulation(ssp, step_size=h, scheme=scheme, parameter_set=parameter_set, start_values=sv,
-                    output=[input, output]) as sim:
+                    output=[input, *outputs]) as sim:
         sim.initialize()
         sim.advance(n_per * (settle_periods + periods))
         res = sim.result
     u = res[input][1 + n_per * settle_periods:]
-    y = res[output][1 + n_per * settle_periods:]
-    w, H, coh = h1_estimate(u, y, h, nperseg=n_per, window="boxcar")
     lines_w = np.asarray(ms.frequencies)
-    idx = np.array([int(np.argmin(np.abs(w - wl))) for wl in lines_w])
-    return FRF(input, output, "broadband-H1", w[idx], H[idx], coherence=coh[idx],
-               info={"rms": rms, "lines": lines, "seed": seed, "period_s": P, "periods_averaged": periods,
-                     "wall_time_s": time.perf_counter() - t0})
+    out = []
+    wall = time.perf_counter() - t0
+    for output in outputs:
+        y = res[output][1 + n_per * settle_periods:]
+        w, H, coh = h1_estimate(u, y, h, nperseg=n_per, window="boxcar")
+        idx = np.array([int(np.argmin(np.abs(w - wl))) for wl in lines_w])
+        out.append(FRF(input, output, "broadband-H1", w[idx], H[idx], coherence=coh[idx],
+                       info={"rms": rms, "lines": lines, "seed": seed, "period_s": P, "periods_averaged": periods,
+                             "wall_time_s": wall}))
+    return out

@@ -72,6 +72,25 @@ class DiscreteLoop:
             out[:, k] = self.C @ x + self.D @ d
         return out
 
+    def base_response_matrix(self, w) -> np.ndarray:
+        """The 6 x 6 transmissibility: steady-state payload pose per unit base sine, every base axis.
+
+        ``T[k, i, j]`` is payload pose ``i`` (x, y, z, phi, theta, psi [m, rad]) per unit
+        ``exp(j w_k t)`` of base pose ``j``, at the communication points (column ``j`` is
+        :meth:`base_response` ``(w, axis=j)[:6]``). Returns ``(len(w), 6, 6)`` complex.
+        """
+        w = np.atleast_1d(np.asarray(w, dtype=float))
+        nw = self.B.shape[1]
+        eye = np.eye(self.A.shape[0])
+        out = np.empty((w.size, 6, 6), dtype=complex)
+        for k, wk in enumerate(w):
+            d = np.zeros((nw, 6), dtype=complex)
+            for order, name in enumerate(_CHAIN):
+                d[INPUT_SLICES[name].start - 6 + np.arange(6), np.arange(6)] = (1j * wk) ** order
+            x = np.linalg.solve(np.exp(1j * wk * self.h) * eye - self.A, self.B @ d)
+            out[k] = (self.C @ x + self.D @ d)[:6]
+        return out
+
 
 class AnalyticSystem:
     """The plant linearised and discretised once; loops with any controller built from it.

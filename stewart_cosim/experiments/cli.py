@@ -63,6 +63,8 @@ def add_reproduce(sub) -> argparse.ArgumentParser:
                    help="stepped-sine frequencies per curve, log-spaced 1-1000 rad/s (default: %(default)s)")
     p.add_argument("--no-nonlinear-check", action="store_true",
                    help="skip re-running the closed-loop Figs. 7 and 8 with the nonlinear plant")
+    p.add_argument("--no-6x6", dest="no_six_by_six", action="store_true",
+                   help="skip the co-simulated 6 x 6 transmissibility (24 multisine runs)")
     p.add_argument("--no-mujoco", action="store_true",
                    help="skip the independent MuJoCo transmissibility check (it runs where mujoco is installed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -90,6 +92,7 @@ def _reproduce(args) -> int:
     res = reproduce(args.out, runnable.path, Settings(points=args.points, cluster=_cluster(args),
                                                      nonlinear_check=not args.no_nonlinear_check,
                                                      mujoco=not args.no_mujoco,
+                                                     six_by_six=not args.no_six_by_six,
                                                      progress=not args.no_progress and sys.stderr.isatty(),
                                                      prelude_timing=prelude, start_values=start_values))
     out = Path(args.out)

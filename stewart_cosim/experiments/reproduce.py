@@ -53,6 +53,8 @@ class Settings:
     start_values: Dict[str, Any] = field(default_factory=dict)
     #: run the independent MuJoCo transmissibility check (where ``mujoco`` imports; else the report leaves it out)
     mujoco: bool = True
+    #: co-simulate the full 6 x 6 transmissibility (six multisine runs per curve of Fig. 6)
+    six_by_six: bool = True
 
 
 #: the only start values a reproduction takes: the plant's parameters and the controller's
@@ -63,7 +65,7 @@ START_VALUE_PREFIXES = ("plant.", "controller.model.")
 # --------------------------------------------------------------------------- tasks (run on workers)
 @dataclass(frozen=True)
 class _Task:
-    kind: str  # "sine", "time" or "mujoco"
+    kind: str  # "sine", "time", "mujoco" or "multisine" (a column of the 6 x 6)
     key: Tuple
     ssp: str
     parameter_sets: Tuple[str, ...]
@@ -84,6 +86,11 @@ def _run(task: _Task):
 
         point = mujoco_transmissibility(task.platform, task.axis, task.w)
         return task.key, compare(task.platform, point), time.perf_counter() - t0
+    if task.kind == "multisine":
+        from stewart_cosim.experiments.six_axis import cosim_column
+
+        w, col, coh = cosim_column(task.ssp, task.axis, task.parameter_sets, task.start_values)
+        return task.key, {"w": w, "column": col, "min_coherence": coh}, time.perf_counter() - t0
     if task.kind == "sine":
         job = _SineJob(task.ssp, BASE_X, PAYLOAD_X, "excitation", task.amplitude, 1, list(task.parameter_sets),
                        dict(task.start_values), None, None, 2, 2e-5, 60.0)
@@ -248,10 +255,13 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
         tasks += [_Task("mujoco", ("mujoco", axis, i), ssp, (), {}, float(x), axis=axis, platform=plant)
                   for axis in MUJOCO_AXES for i, x in enumerate(FREQUENCIES)]
 
+    if s.six_by_six:
+        tasks += [_Task("multisine", ("t6x6", c.name, axis), ssp, c.parameter_sets, common, axis=axis)
+                  for c in FIG6 for axis in range(6)]
 
     # longest first, for a balanced pool
     def cost(k):  # rough seconds of work, to start the longest first
-        if k.kind == "mujoco":
+        if k.kind in ("mujoco", "multisine"):
             return 3.0
         if k.kind == "sine":
             return 6.0 / max(k.w, 1.0) + 1.0
@@ -304,11 +314,16 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     res["passive"] = passive_facts(plant)
     res["vs_passive"] = _vs_passive(loops, dense, w_dense)
     res["mujoco"] = _mujoco(by_key, mujoco_ran, s.mujoco)
+    six = _six_by_six(by_key, loops, w_dense, plant) if s.six_by_six else None
+    if six is not None:
+        res["transmissibility_6x6"] = six
     res["claims"] = _claims(res, dense, w_dense)
     timing["analysis"] = time.perf_counter() - t
 
     t = time.perf_counter()
     _figures(out, res, dense, w_dense, by_key)
+    if six is not None:
+        _figure_6x6(out / "fig6x6.png", six, dense, w_dense)
     timing["figures"] = time.perf_counter() - t
     timing["total"] = time.perf_counter() - t_all
     res["timing_s"] = timing
@@ -350,6 +365,41 @@ def _mujoco(by_key, ran: bool, asked: bool) -> dict:
             "what": "passive platform, base sine along x and pitch, all six payload outputs fitted for their steady "
                     "state in MuJoCo (stewart_cosim.independent.transmissibility), against the linearised continuous "
                     "plant; column_rel_error = max |T_mujoco - T_ours| over the six outputs / |T_ours| of the driven one"}
+
+
+def _six_by_six(by_key, loops, w_dense, plant) -> dict:
+    """The co-simulated 6 x 6 transmissibility of each Fig. 6 curve beside the analytic one (see
+    :mod:`stewart_cosim.experiments.six_axis`): matrices at the lines, singular values, the worst
+    direction and the agreement; the analytic singular values on the dense grid for the figure."""
+    from stewart_cosim.experiments.six_axis import AXES, agreement, findings, rotation_length, singular_values
+
+    L = rotation_length(plant)
+    out = {"rotation_length_m": L, "axes": list(AXES),
+           "convention": "T[k][i][j]: payload pose i per unit base pose j at w_rad_s[k] (m/m, rad/rad, m/rad, rad/m); "
+                         "singular values of S T S^-1, S = diag(1, 1, 1, L, L, L): rotations as arc length at the "
+                         "payload joints' radius L",
+           "method": "co-simulation, one run per base axis with a periodic random multisine on that axis, all six "
+                     "payload outputs read, H1 estimate at the lines; analytic: the discrete loop's 6 x 6",
+           "dense_w_rad_s": w_dense.tolist(), "cases": {}}
+    for c in FIG6:
+        cols = [by_key[("t6x6", c.name, j)] for j in range(6)]
+        w = np.asarray(cols[0]["w"])
+        Tc = np.stack([np.asarray(col["column"]) for col in cols], axis=2).transpose(1, 0, 2)  # (n, 6 out, 6 in)
+        loop = loops[c.name]
+        Ta = loop.base_response_matrix(w)
+        out["w_rad_s"] = w.tolist()
+        out["cases"][c.name] = {
+            "label": c.label,
+            "cosim": {"real": Tc.real.tolist(), "imag": Tc.imag.tolist()},
+            "analytic": {"real": Ta.real.tolist(), "imag": Ta.imag.tolist()},
+            "singular_values_cosim": singular_values(Tc, L).tolist(),
+            "singular_values_analytic": singular_values(Ta, L).tolist(),
+            "singular_values_dense": singular_values(loop.base_response_matrix(w_dense), L).tolist(),
+            "min_coherence": min(col["min_coherence"] for col in cols),
+            "findings": findings(loop, w_dense, L),
+            "agreement": agreement(Tc, Ta, L),
+        }
+    return out
 
 
 def _vs_passive(loops, dense, w_dense) -> dict:
@@ -824,6 +874,41 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     _save(fig, ax, out / "fig9.png", which="both")
 
 
+def _figure_6x6(path: Path, six, dense, w_dense):
+    """Singular values of the 6 x 6 against frequency: per curve of Fig. 6, the analytic ones as lines,
+    the co-simulated as markers, and the x-axis element of Fig. 6 dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colors = {"passive": "tab:blue", "ladrc_100_100": "tab:red", "ladrc_500_100": "tab:orange",
+              "ladrc_500_500": "tab:purple"}
+    fig, axs = plt.subplots(2, 2, figsize=(11, 8), sharex=True, sharey=True)
+    w = np.asarray(six["w_rad_s"])
+    marks = slice(None, None, 3)
+    for ax, (name, c) in zip(axs.flat, six["cases"].items()):
+        sd = np.asarray(c["singular_values_dense"])
+        sc = np.asarray(c["singular_values_cosim"])
+        for k in range(6):
+            ax.semilogx(w_dense, _db(sd[:, k]), color=colors[name], lw=1.4 if k == 0 else 0.8,
+                        alpha=1.0 if k == 0 else 0.55, label="analytic sigma_1 .. sigma_6" if k == 0 else None)
+            ax.semilogx(w[marks], _db(sc[marks, k]), "o", color=colors[name], ms=2.5, mfc="none",
+                        label="co-simulated" if k == 0 else None)
+        ax.semilogx(w_dense, _db(dense[name]), "k--", lw=0.9, label="x -> x (Fig. 6)")
+        f = c["findings"]["sigma_max_peak"]
+        ax.plot([f["w_rad_s"]], [f["dB"]], "kv", ms=6)
+        ax.set_title(f"{c['label']}: sigma_1 peak {f['dB']:.1f} dB at {f['w_rad_s']:.0f} rad/s", fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
+    for ax in axs[1]:
+        ax.set_xlabel("w [rad/s]")
+    for ax in axs[:, 0]:
+        ax.set_ylabel("singular values of T [dB]")
+    fig.suptitle(f"6 x 6 transmissibility, base to payload (rotations as arc length at L = "
+                 f"{six['rotation_length_m'] * 1e3:.0f} mm)", fontsize=10)
+    _save(fig, axs.ravel(), path, which="both")
+
+
 def _inline(text: str) -> str:
     """Markdown inline markup of our report (code, bold, images) to HTML."""
     import html
@@ -892,6 +977,36 @@ def _span(values, scale: float, spec: str) -> str:
     return lo if lo == hi else f"{lo} to {hi}"
 
 
+def _six_section(six) -> List[str]:
+    cases = six["cases"]
+    n = len(six["w_rad_s"])
+    L = ["## The full 6 x 6 transmissibility\n",
+         "Base motion in six axes to payload motion in six axes, 1 to 1000 rad/s: per curve of Fig. 6, six "
+         f"co-simulations (one per base axis, a periodic random multisine of {n} lines on it, all six payload pose "
+         "outputs read, H1 estimate at the lines), against the analytic discrete loop's 6 x 6. Singular values of "
+         f"`S T S^-1`, `S = diag(1, 1, 1, L, L, L)`, L = {six['rotation_length_m'] * 1e3:.1f} mm (the payload joints' "
+         "radius): a rotation counts as the arc length it moves the joints. The largest singular value bounds the "
+         "payload's response to a base motion of any direction, as six-axis isolators are compared (Preumont 2007, "
+         "Hauge & Campbell 2004).\n",
+         "![6 x 6 transmissibility](fig6x6.png)\n",
+         "| curve | largest singular value: peak | at [rad/s] | base direction | payload direction | x -> x peak "
+         "(Fig. 6) | at [rad/s] | sigma_1 over x -> x | co-sim vs analytic: element | singular values |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for c in cases.values():
+        f, a = c["findings"], c["agreement"]
+        s1, xp = f["sigma_max_peak"], f["x_peak"]
+        L.append(f"| {c['label']} | {s1['dB']:.2f} dB | {s1['w_rad_s']:.1f} | {s1['input_axes']} | "
+                 f"{s1['output_axes']} | {xp['dB']:.2f} dB | {xp['w_rad_s']:.1f} | {f['sigma_over_x_dB']:+.2f} dB | "
+                 f"{a['max_element_rel_error']:.1e} | {a['max_sigma_rel_error']:.1e} |")
+    worst = max(cases.values(), key=lambda c: c["agreement"]["max_element_rel_error"])
+    L.append(f"\nDirections: the axes holding at least 20 % of the singular vector's energy. Agreement: the largest "
+             f"element difference at the {n} lines relative to the analytic largest singular value there, and the "
+             f"largest relative difference of the singular values; the worst curve, {worst['label']}, differs by "
+             f"{worst['agreement']['max_element_rel_error']:.1e}. The smallest coherence of all runs is "
+             f"{min(c['min_coherence'] for c in cases.values()):.6f}.\n")
+    return L
+
+
 def _mujoco_section(m) -> List[str]:
     L = ["## Independent check: MuJoCo\n",
          "The passive platform built in MuJoCo from the same parameters (payload on a free joint, legs on ball and "
@@ -951,6 +1066,8 @@ def _report(res) -> str:
     L.append("")
     if res["mujoco"]["ran"]:
         L += _mujoco_section(res["mujoco"])
+    if "transmissibility_6x6" in res:
+        L += _six_section(res["transmissibility_6x6"])
     f7 = res["fig7"]
     L.append("## Fig. 7: sine 0.1 mm at 60.6 rad/s\n")
     L.append("![Fig. 7](fig7.png)\n")

@@ -1,6 +1,7 @@
 """`stewart-cosim reproduce` end to end, at a coarse resolution: files, keys, and the physics it reports."""
 import json
 
+import numpy as np
 import pytest
 
 from stewart_cosim.cli import main
@@ -136,3 +137,31 @@ def test_the_mujoco_claim_is_left_out_when_it_did_not_run(lighter_stators):
     out, r = lighter_stators
     assert r["mujoco"]["ran"] is False and r["mujoco"]["reason"]
     assert "MuJoCo" not in (out / "report.md").read_text()
+
+
+def test_the_6x6_is_in_the_results_and_the_report(reproduced):
+    out, r = reproduced
+    six = r["transmissibility_6x6"]
+    n = len(six["w_rad_s"])
+    assert set(six["cases"]) == {"passive", "ladrc_100_100", "ladrc_500_100", "ladrc_500_500"}
+    for c in six["cases"].values():
+        assert np.asarray(c["cosim"]["real"]).shape == (n, 6, 6) == np.asarray(c["analytic"]["imag"]).shape
+        assert np.asarray(c["singular_values_cosim"]).shape == (n, 6)
+        assert c["agreement"]["max_element_rel_error"] < 1e-5  # co-simulated points on the analytic curves
+    assert (out / "fig6x6.png").stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "## The full 6 x 6 transmissibility" in report
+    p = six["cases"]["passive"]["findings"]
+    assert f"| {p['sigma_max_peak']['dB']:.2f} dB | {p['sigma_max_peak']['w_rad_s']:.1f} |" in report
+    # sigma_1 bounds the x -> x element everywhere, so its peak is at least Fig. 6's
+    assert p["sigma_over_x_dB"] >= 0.0
+
+
+def test_a_lighter_stator_moves_the_6x6_numbers(reproduced, lighter_stators):
+    (_, r0), (out1, r1) = reproduced, lighter_stators
+    f0 = r0["transmissibility_6x6"]["cases"]["passive"]["findings"]["sigma_max_peak"]
+    f1 = r1["transmissibility_6x6"]["cases"]["passive"]["findings"]["sigma_max_peak"]
+    assert f1["w_rad_s"] != pytest.approx(f0["w_rad_s"], rel=1e-3) or f1["dB"] != pytest.approx(f0["dB"], abs=0.01)
+    report1 = (out1 / "report.md").read_text()
+    assert f"| {f1['dB']:.2f} dB | {f1['w_rad_s']:.1f} |" in report1
+    assert f"| {f0['dB']:.2f} dB | {f0['w_rad_s']:.1f} |" not in report1
