@@ -133,6 +133,11 @@ static struct {
 #undef DECLARE
 
 static pthread_mutex_t py_lock = PTHREAD_MUTEX_INITIALIZER;
+/* The program name given to Py_SetProgramName: the interpreter is never finalized and the
+ * C API asks for storage that lives as long as it does. volatile: the store is kept (a
+ * static that is only written is otherwise dropped at -O2, and the block looks lost to a
+ * leak checker). */
+static wchar_t *volatile program_name = NULL;
 
 /* ------------------------------------------------------------------ instance */
 
@@ -345,9 +350,8 @@ static int ensure_python(const char *cfg, const char *resources, char *err, size
         if (py.Py_IgnoreEnvironmentFlag) *py.Py_IgnoreEnvironmentFlag = 1;
         if (py.Py_NoUserSiteDirectory) *py.Py_NoUserSiteDirectory = 1;
         if (*exe) {
-            /* kept for the interpreter's lifetime (never finalized), as Py_SetProgramName requires */
-            wchar_t *wexe = py.Py_DecodeLocale(exe, NULL);
-            if (wexe) py.Py_SetProgramName(wexe);
+            program_name = py.Py_DecodeLocale(exe, NULL);
+            if (program_name) py.Py_SetProgramName(program_name);
         }
         py.Py_InitializeEx(0); /* 0: leave the host's signal handlers alone */
         if (!py.Py_IsInitialized()) {

@@ -66,7 +66,10 @@ static int sock = -1;
 static Functions F;
 static fmi2Component comp = NULL;
 static pbuf in, out;
-static char *instance_name = NULL; /* kept for the FMU's lifetime */
+/* the instance name passed to fmi2Instantiate, kept until fmi2FreeInstance (an FMU may keep the
+ * pointer); volatile: a static only written here would be dropped at -O2, and the block look lost
+ * to a leak checker when the process ends with the instance alive */
+static char *volatile instance_name = NULL;
 static pthread_mutex_t write_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static int send_frame(const pbuf *b)
@@ -178,6 +181,8 @@ static fmi2Status serve(uint32_t op)
     switch (op) {
     case OP_INSTANTIATE: {
         int32_t type = pbuf_get_i32(b), visible = pbuf_get_i32(b), logging_on = pbuf_get_i32(b);
+        if (!comp) /* a second fmi2Instantiate after a failed one: the first name is no one's */
+            free(instance_name);
         instance_name = pbuf_dup_str(b);
         char *guid = pbuf_dup_str(b), *resources = pbuf_dup_str(b);
         NEED(F.instantiate, "fmi2Instantiate");
@@ -498,6 +503,8 @@ int main(int argc, char **argv)
             if (comp && F.freeInstance)
                 F.freeInstance(comp);
             comp = NULL;
+            free(instance_name);
+            instance_name = NULL;
             s = fmi2OK;
         } else if (op == OP_DO_STEP && !F.doStep) {
             s = missing("fmi2DoStep");
