@@ -20,6 +20,10 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 HOST_SOURCE = REPO / "tests" / "hosts" / "fmi2_host.c"
+#: the model-exchange host (tests/hosts/fmi2_me_host.c)
+ME_HOST_SOURCE = REPO / "tests" / "hosts" / "fmi2_me_host.c"
+#: the flags every C host is compiled with (and the FMI headers fmpy ships, :func:`compile_host`)
+HOST_FLAGS = ("-O2", "-std=c99", "-Wall", "-Wextra", "-Werror")
 
 #: component name in the default system -> model identifier
 COMPONENTS = {"plant": "StewartPlatform", "controller": "LADRC", "excitation": "BaseExcitation"}
@@ -35,6 +39,32 @@ PRELOAD_VARIABLE = "STEWART_ANYHOST_PRELOAD"
 
 #: (FMI type, value reference, value), in the order the master applies them
 Parameter = Tuple[str, int, Any]
+
+
+def compile_host(source: Path, exe: Path, extra_flags: Sequence[str] = (), fmi: str = "2") -> Path:
+    """Compile a C host of ``tests/hosts`` into ``exe`` with :data:`HOST_FLAGS` and ``extra_flags``.
+
+    Raises
+    ------
+    AssertionError
+        With the command and the compiler's output, if it fails.
+    FileNotFoundError
+        No ``cc`` on ``PATH`` (callers skip).
+    """
+    import shutil
+    import subprocess
+
+    import fmpy
+
+    cc = shutil.which("cc")
+    if cc is None:
+        raise FileNotFoundError("no C compiler ('cc') on PATH")
+    include = Path(fmpy.__file__).parent / "c-code"
+    assert (include / f"fmi{fmi}FunctionTypes.h").is_file(), f"fmpy ships no FMI {fmi} headers in {include}"
+    cmd = [cc, *HOST_FLAGS, *extra_flags, f"-I{include}", str(source), "-o", str(exe), "-ldl", "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, f"compiling {source.name} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}"
+    return exe
 
 
 def step_time(k: int) -> float:

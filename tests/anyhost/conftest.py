@@ -38,8 +38,8 @@ from typing import Dict, List
 
 import pytest
 
-from anyhost_testkit import (COMPONENTS, HOST_SOURCE, LOOP_STEPS, PARAMETER_SET, PRELOAD_VARIABLE, STEP,
-                             ClosedLoop, HostFMU, HostRun, Parameter, child_env, libm_env)
+from anyhost_testkit import (COMPONENTS, HOST_SOURCE, LOOP_STEPS, ME_HOST_SOURCE, PARAMETER_SET, PRELOAD_VARIABLE,
+                             STEP, ClosedLoop, HostFMU, HostRun, Parameter, child_env, compile_host, libm_env)
 
 
 def pytest_report_header(config):
@@ -66,6 +66,32 @@ def c_host(tmp_path_factory) -> Path:
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, f"compiling the C host failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}"
     return exe
+
+
+@pytest.fixture(scope="session")
+def me_host(tmp_path_factory) -> Path:
+    """The model-exchange host, compiled from ``tests/hosts/fmi2_me_host.c`` for this session
+    (``-ffp-contract=off`` as the master's kernel and the FMUs: its integrator's sums as written)."""
+    from cosim.fmi.compile import FP_FLAGS
+
+    try:
+        return compile_host(ME_HOST_SOURCE, tmp_path_factory.mktemp("me_host") / "fmi2_me_host", FP_FLAGS)
+    except FileNotFoundError as e:
+        pytest.skip(f"{e}: the model-exchange host tests compile tests/hosts/fmi2_me_host.c")
+
+
+@pytest.fixture(scope="session")
+def run_me_host(me_host, tmp_path_factory):
+    """``run_me_host(*args, timeout=...) -> HostRun``: the model-exchange host with an empty environment."""
+    cwd = tmp_path_factory.mktemp("me_host_cwd")
+
+    def run(*args, timeout: float = 600.0) -> HostRun:
+        argv = (str(me_host),) + tuple(str(a) for a in args)
+        env = libm_env()
+        proc = subprocess.run(argv, env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+        return HostRun(argv, proc.returncode, proc.stdout, proc.stderr, env)
+
+    return run
 
 
 @pytest.fixture(scope="session")
