@@ -5,6 +5,13 @@ compiled here, at build time, with the machine's C compiler: ``$CC`` if set, els
 the first of ``cc``, ``gcc``, ``clang`` on ``PATH``. Results are cached by a hash
 of the sources, flags and compiler identity, so a rebuild costs nothing.
 
+``STEWART_COSIM_SANITIZE`` (a sanitizer list as ``-fsanitize=`` takes it, e.g.
+``address,undefined``) compiles everything with those sanitizers, frame pointers and
+debugging information (:func:`sanitize_flags`). The flags are part of the cache key,
+so sanitized and plain libraries never mix. A sanitized shared library must be loaded
+by a program that carries the same sanitizer runtime (a host compiled with
+:func:`sanitize_flags`, or the runtime preloaded); ``tests/sanitize`` does both.
+
 Without a compiler :func:`find_compiler` raises :class:`CompilerNotFound`, whose
 message says what is lost and how to get it back; callers fall back to what
 works without one (see :mod:`stewart_cosim.build`).
@@ -22,7 +29,10 @@ from pathlib import Path
 from typing import List, Optional, Sequence
 
 __all__ = ["Compiler", "CompilerNotFound", "CompileError", "find_compiler", "compile_shared", "compile_executable",
-           "fmi_headers"]
+           "fmi_headers", "sanitize_flags", "SANITIZE_VARIABLE"]
+
+#: the environment variable that turns the sanitizers on (``address,undefined``, say)
+SANITIZE_VARIABLE = "STEWART_COSIM_SANITIZE"
 
 
 class CompilerNotFound(RuntimeError):
@@ -90,6 +100,36 @@ def fmi_headers(version: str = "2") -> Path:
 FP_FLAGS = ("-ffp-contract=off",)
 
 
+def sanitize_flags() -> List[str]:
+    """The compile and link flags that ``STEWART_COSIM_SANITIZE`` asks for (``[]`` when unset).
+
+    ``-fsanitize=<the list>``, ``-fno-omit-frame-pointer`` (whole stacks in the reports),
+    ``-fno-sanitize-recover=all`` (a report ends the program: nothing is reported and
+    then ignored) and ``-g``. The optimization level stays.
+
+    Raises
+    ------
+    CompileError
+        The value holds something other than sanitizer names.
+
+    Examples
+    --------
+    >>> import os
+    >>> os.environ["STEWART_COSIM_SANITIZE"] = "address,undefined"
+    >>> sanitize_flags()[0]
+    '-fsanitize=address,undefined'
+    >>> del os.environ["STEWART_COSIM_SANITIZE"]
+    """
+    value = os.environ.get(SANITIZE_VARIABLE, "").strip()
+    if not value:
+        return []
+    names = [n.strip() for n in value.split(",")]
+    if not all(n and all(ch.isalnum() or ch in "-_" for ch in n) for n in names):
+        raise CompileError(f"{SANITIZE_VARIABLE}={value!r}: expected sanitizer names separated by commas, "
+                           "as -fsanitize= takes them (address,undefined)")
+    return [f"-fsanitize={','.join(names)}", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all", "-g"]
+
+
 def _shared_flags() -> List[str]:
     if sys.platform == "darwin":
         return ["-dynamiclib"]
@@ -124,7 +164,7 @@ def compile_shared(sources: Sequence[Path], out_dir: Path | str, stem: str, incl
         The library (its name changes with any change of source, flag or compiler).
     """
     flags = ["-O2", "-std=c99", *FP_FLAGS, "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", *_shared_flags(),
-             *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
+             *sanitize_flags(), *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
     ext = ".dylib" if sys.platform == "darwin" else ".so"
     return _compile(sources, out_dir, stem, ext, flags, include_dirs, libraries, compiler)
 
@@ -141,7 +181,7 @@ def compile_executable(sources: Sequence[Path], out_dir: Path | str, stem: str, 
     Path
         The executable (its name changes with any change of source, flag or compiler).
     """
-    flags = ["-O2", "-std=c99", *FP_FLAGS, "-Wall", "-Wextra",
+    flags = ["-O2", "-std=c99", *FP_FLAGS, "-Wall", "-Wextra", *sanitize_flags(),
              *[f"-D{k}={v}" for k, v in sorted((defines or {}).items())]]
     return _compile(sources, out_dir, stem, "", flags, include_dirs, libraries, compiler)
 
