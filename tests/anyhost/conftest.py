@@ -18,6 +18,9 @@ libdl, libm; see its header comment). These fixtures
   on each component before initialization (:func:`system_parameters`), so that a
   replay sets the same.
 
+``tests/hosts/fmi2_me_host.c``, the model-exchange host, is compiled and run the same way
+(:func:`me_host`, :func:`run_me_host`; ``test_me_host.py``).
+
 Helpers are in :mod:`anyhost_testkit`.
 
 Development aid, off by default: with ``STEWART_ANYHOST_PRELOAD=/path/to/libpython3.X.so``
