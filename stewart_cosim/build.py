@@ -118,8 +118,11 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
     from cosim import __version__
     from cosim.fmi.compile import CompilerNotFound, find_compiler
 
+    from cosim.fmi.compile import sanitize_flags
+
     try:
-        cc = find_compiler().version if binary == "pyfmu" else "-"
+        # a sanitized layer (STEWART_COSIM_SANITIZE) is another binary: another fingerprint
+        cc = " ".join([find_compiler().version, *sanitize_flags()]) if binary == "pyfmu" else "-"
     except CompilerNotFound:
         cc = "no compiler"
     h = hashlib.sha256(f"{pythonfmu.__version__} {__version__} {sys.prefix} {sys.version} {binary} {cc}".encode())
