@@ -212,6 +212,9 @@ def add_regress(sub) -> argparse.ArgumentParser:
                      "into the SSP) still behave? Runs the standard scenarios (" + ", ".join(SCENARIOS) + "), "
                      "compares every signal with its stored reference within a band, prints a pass/fail table "
                      "with the worst deviation per signal, writes a JUnit XML report, and exits 1 on any failure. "
+                     "A signal the system names otherwise (a vendor controller's u[i] in mN for leg.force[i]) is "
+                     "compared through the connection that feeds the same input as in the default system; one "
+                     "that cannot be found so is skipped, and the table says so. "
                      "--update regenerates the references and their README's provenance line."),
         epilog=("examples:\n  stewart-cosim regress\n  stewart-cosim regress my_system.ssp --rtol 0.02 --junit regress.xml\n"
                 "  stewart-cosim regress --update"),
@@ -225,9 +228,13 @@ def add_regress(sub) -> argparse.ArgumentParser:
     p.add_argument("--allow-uncommitted", action="store_true",
                    help="with --update in a clone: write references from a tree with uncommitted changes (their "
                         "README then names the commit '+changes', a tree nobody can check out)")
-    p.add_argument("--rtol", type=float, help="band: fraction of each reference signal's range (time series)")
-    p.add_argument("--atol", type=float, help="band: absolute half-width (dB and deg for the Fig. 6 scenario)")
-    p.add_argument("--dx", type=int, help="band: time slack in samples")
+    p.add_argument("--rtol", type=float,
+                   help="band, relative part: fraction of each reference signal's range (time series); each "
+                        "scenario keeps its absolute floor (--atol), so signals that are rounding noise pass")
+    p.add_argument("--atol", type=float,
+                   help="band, absolute part (each scenario's floor: 1e-15 in the signal's unit for the time "
+                        "series, 1e-3 dB and deg for the Fig. 6 scenario)")
+    p.add_argument("--dx", type=int, help="band: time slack in samples (default 0)")
     _cluster_arguments(p)
     p.set_defaults(func=_regress)
     return p
@@ -262,10 +269,8 @@ def _regress(args) -> int:
             print(f"wrote {p}")
         print(f"wrote {Path(args.reference) / 'README.md'}")
         return 0
-    band = None
-    if args.rtol is not None or args.atol is not None or args.dx is not None:
-        band = regress.Band(rtol=args.rtol or 0.0, atol=args.atol or 0.0, dx=args.dx or 0)
-    results = regress.run_scenarios(runnable.path, args.reference, names, start_values, band, cluster)
+    results = regress.run_scenarios(runnable.path, args.reference, names, start_values, cluster=cluster,
+                                    rtol=args.rtol, atol=args.atol, dx=args.dx)
     print(regress.table(results))
     if args.junit:
         Path(args.junit).parent.mkdir(parents=True, exist_ok=True)
