@@ -13,8 +13,9 @@ driving our FMUs from your own tools, or your FMUs from this loop.
 
 Run it on the FMUs ``stewart-cosim build`` puts into ``build/fmus``::
 
-    python examples/fmpy_master.py                          # build/fmus/*.fmu, 1 s
-    python examples/fmpy_master.py build/fmus/*.fmu --stop-time 2 --csv build/results/fmpy.csv
+    python examples/fmpy_master.py                          # the three in build/fmus, 1 s
+    python examples/fmpy_master.py build/fmus/{StewartPlatform,LADRC,BaseExcitation}.fmu --stop-time 2 \\
+        --csv build/results/fmpy.csv
     python examples/fmpy_master.py --set controller.active=false      # the passive platform
 
 The result is the same, bit for bit, as ``cosim.simulate_ssp`` on the default
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import glob
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -50,6 +50,8 @@ PARAMETER_FILES = {
     "excitation": ["excitation.ssv"],
 }
 DEFAULT_SSV_DIR = HERE.parent / "ssp" / "resources"
+#: where ``stewart-cosim build`` writes the FMUs (relative to the working directory), each as MODELIDENTIFIER.fmu
+DEFAULT_FMU_DIR = Path("build") / "fmus"
 
 SIGNALS = ("pose", "velocity", "acceleration", "jerk", "snap")
 
@@ -109,7 +111,9 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
     ----------
     fmus : sequence of path, optional
         The three FMUs, in any order (they are told apart by their model
-        identifier). Default: ``build/fmus/*.fmu``.
+        identifier). Default: ``build/fmus/StewartPlatform.fmu``, ``LADRC.fmu`` and
+        ``BaseExcitation.fmu`` (the folder also holds the native variants, which
+        this master is not written for).
     ssv_dir : path or None, optional
         Folder with the ``.ssv`` files of :data:`PARAMETER_FILES` (default: the
         repository's ``ssp/resources``). ``None``: use the FMUs' start values only
@@ -131,13 +135,17 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
         one row per communication point from 0 to ``stop_time``.
     """
     if fmus is None:
-        fmus = sorted(glob.glob("build/fmus/*.fmu"))
+        # Why not build/fmus/*.fmu: `stewart-cosim build` writes the native variants there too
+        # (StewartPlatformNative.fmu, LADRCVendor.fmu, ...); this master is written for these three
+        fmus = [Path(DEFAULT_FMU_DIR, f"{ident}.fmu") for ident in COMPONENTS.values()]
 
     # 1. Read each FMU's model description and extract it (once) into a folder.
     #    fmpy's FMU2Slave loads the shared library from the extracted folder.
     workdir = tempfile.TemporaryDirectory(prefix="fmpy_master_")
     md, unzipdir = {}, {}
     for path in fmus:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"{path}: no such FMU; `stewart-cosim build` writes the three to build/fmus")
         d = read_model_description(str(path))
         name = next((c for c, ident in COMPONENTS.items() if ident == d.coSimulation.modelIdentifier), None)
         if name is None:
@@ -288,7 +296,8 @@ def write_csv(result, path):
 def cli(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("fmus", nargs="*", help="the three FMUs (default: build/fmus/*.fmu)")
+    ap.add_argument("fmus", nargs="*", help="the three FMUs (default: StewartPlatform.fmu, LADRC.fmu and "
+                                            "BaseExcitation.fmu in build/fmus)")
     ap.add_argument("--ssv-dir", default=str(DEFAULT_SSV_DIR),
                     help="folder of the .ssv parameter files (default: %(default)s)")
     ap.add_argument("--no-ssv", action="store_true", help="use the FMUs' start values only")
@@ -299,8 +308,12 @@ def cli(argv=None):
     ap.add_argument("--csv", default="build/results/fmpy_master.csv", help="output CSV (default: %(default)s)")
     args = ap.parse_args(argv)
     start_values = dict(item.split("=", 1) for item in args.set)
-    res = main(args.fmus or None, None if args.no_ssv else args.ssv_dir, args.stop_time, args.step,
-               start_values, args.csv)
+    try:
+        res = main(args.fmus or None, None if args.no_ssv else args.ssv_dir, args.stop_time, args.step,
+                   start_values, args.csv)
+    except (FileNotFoundError, ValueError) as e:  # a missing or foreign FMU: say which, no traceback
+        print(f"fmpy_master.py: error: {e}", file=sys.stderr)
+        return 2
     x = res["plant.payload.pose[1]"]
     print(f"{len(res) - 1} steps to t = {res['time'][-1]} s; payload x: max |x| = {np.abs(x).max():.4g} m; "
           f"wrote {args.csv}")

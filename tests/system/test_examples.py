@@ -72,6 +72,37 @@ class TestFmpyMaster:
         assert len(rows) == 1 + 101
         assert float(rows[-1][0]) == 0.05
 
+    def test_runs_in_the_documented_order_beside_the_native_fmus(self, default_system, tmp_path):
+        """README's order: `stewart-cosim build` (which writes the native variants into build/fmus too),
+        then the script without arguments. It took build/fmus/*.fmu and stopped with a traceback at the
+        first FMU it is not written for; it takes its three by name now."""
+        import shutil
+
+        from cosim.fmi.compile import CompilerNotFound
+        from stewart_cosim.native_fmus import build_native_fmu
+
+        fmu_dir = tmp_path / "build" / "fmus"
+        fmu_dir.mkdir(parents=True)
+        for path in default_system.fmu_paths:
+            shutil.copy(path, fmu_dir)
+        try:
+            build_native_fmu("BaseExcitationNative", fmu_dir)  # the smallest of the native FMUs
+        except CompilerNotFound as e:
+            pytest.skip(f"no C compiler for a native FMU: {e}")
+        proc = subprocess.run([sys.executable, str(REPO / "examples" / "fmpy_master.py"), "--stop-time", "0.05"],
+                              capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert "100 steps" in proc.stdout
+        assert (tmp_path / "build" / "results" / "fmpy_master.csv").is_file()
+
+    def test_a_foreign_fmu_is_refused_in_one_line(self, default_system, tmp_path):
+        proc = subprocess.run([sys.executable, str(REPO / "examples" / "fmpy_master.py"),
+                               str(default_system.fmus["StewartPlatform"]), str(tmp_path / "LADRC.fmu")],
+                              capture_output=True, text=True, cwd=tmp_path)
+        assert proc.returncode == 2
+        assert "Traceback" not in proc.stderr
+        assert "LADRC.fmu: no such FMU" in proc.stderr
+
     def test_a_refused_parameter_raises_fmpys_error(self, fmpy_master, default_system, capfd, caplog):
         from fmpy.fmi1 import FMICallException
 
