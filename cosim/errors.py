@@ -15,6 +15,7 @@ results.
 from __future__ import annotations
 
 import difflib
+import re
 from typing import List, Optional, Sequence
 
 __all__ = [
@@ -27,6 +28,11 @@ __all__ = [
     "STATUS_NAMES",
     "close_matches",
 ]
+
+#: an FMU's log line refusing a communication step that is not a multiple of its period, e.g. "... is not a
+#: whole multiple of the controller's sample period sample_period = 0.0005 s": group 1 is the period
+_MULTIPLE_OF = re.compile(r"not an? (?:whole |integer )?multiple of\b[^0-9]*?([0-9]+(?:\.[0-9]*)?(?:[eE][-+]?[0-9]+)?)"
+                          r"\s*s\b")
 
 #: FMI 2.0 status codes (fmi2Status) and their names
 STATUS_NAMES = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal", 5: "fmi2Pending"}
@@ -110,7 +116,14 @@ class FMICallError(CosimError):
             name = "fmi3" + name[4:]
         return name
 
-    def _compose(self) -> str:
+    #: the last sentence of the message, for callers in Python (a command line says where it wrote them)
+    RESULT_HINT = "Results recorded so far are in the exception's .result."
+
+    def describe(self, result_hint: bool = True) -> str:
+        """The message; without its last sentence about :attr:`result` for ``result_hint=False``."""
+        return self._compose(result_hint)
+
+    def _compose(self, result_hint: bool = True) -> str:
         when = "before the first step" if self.time is None else f"at t = {self.time!r} s"
         if self.step_index is not None and self.time is not None:
             when += f" (communication point k = {self.step_index})"
@@ -120,12 +133,29 @@ class FMICallError(CosimError):
             lines.extend(f"  {line}" for line in self.log[-20:])
         else:
             lines.append("The FMU logged nothing.")
-        lines.append(self._advice())
+        lines.append("What to do: " + self._advice() + (" " + self.RESULT_HINT if result_hint else ""))
         return "\n".join(lines)
+
+    def refused_step_multiple(self) -> Optional[str]:
+        """The period [s] the FMU's log asks the communication step to be a whole multiple of, as written there
+        (``"0.0005"``), or ``None``: a sampled-data FMU refusing the step it was given."""
+        if not self.function.endswith("DoStep"):
+            return None
+        for line in reversed(self.log):
+            m = _MULTIPLE_OF.search(line)
+            if m:
+                return m.group(1)
+        return None
 
     def _advice(self) -> str:
         function = "fmi2" + self.function[4:] if self.function.startswith("fmi3") else self.function
-        if function in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2SetupExperiment"):
+        period = self.refused_step_multiple()
+        if period is not None:
+            what = (f"The FMU refused the communication step: it needs a step that is a whole multiple of "
+                    f"{period} s (its sample period). Run the master at such a step (--step, step_size), e.g. "
+                    f"{period} s, or change the FMU's sample period; a smaller step does not help unless it "
+                    "is such a multiple.")
+        elif function in ("fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2SetupExperiment"):
             what = ("The FMU refused its start values or parameters in initialization: check the values "
                     "named in the log against their valid ranges (parameter sets, start_values, --set).")
         elif function.startswith("fmi2Set"):
@@ -143,7 +173,7 @@ class FMICallError(CosimError):
                     "FMI calls but fmi2FreeInstance.")
         else:
             what = "The FMU reported an error; see its log above."
-        return "What to do: " + what + " Results recorded so far are in the exception's .result."
+        return what
 
 
 class ConnectionCheckError(CosimError, ValueError):

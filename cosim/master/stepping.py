@@ -5,8 +5,11 @@ A mixin of :class:`cosim.master.simulation.Simulation`; it holds no state of its
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import logging
+import signal
+import threading
 from typing import Any, List, Optional
 
 import numpy as np
@@ -20,6 +23,30 @@ _log = logging.getLogger(__name__)
 
 #: the kernel returns to Python at least every this many steps (so that Ctrl-C is seen)
 _KERNEL_CHUNK = 4096
+
+
+@contextlib.contextmanager
+def _interrupt_held():
+    """Hold a Ctrl-C back until the block ends, then raise it (KeyboardInterrupt).
+
+    The kernel's rows go to the observers one after the other; a Ctrl-C between two
+    of them left the CSV a block of rows (4096) ahead of the in-memory record, and
+    a report of "12489 rows" against a file of 16585. Held for one chunk of steps
+    and its hand-over, every observer gets the whole block or none of it. Only where
+    Python's own handler is in place (the main thread, SIGINT not taken over).
+    """
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        raise KeyboardInterrupt
 
 
 class Stepping:
@@ -236,13 +263,14 @@ class Stepping:
             if not exact:
                 times = np.array([(a + j * b) / den for j in range(k, k_end + 1)])
                 plan.times = times.ctypes.data
-            reached = run(ref, k, k_end)
-            self._k = reached
-            n = plan.rows
-            if n:
-                ks, ts, rows = self._record_k[:n], self._record_t[:n], self._record[:n]
-                for o in observers:
-                    o.steps_complete(ks, ts, rows)
+            with _interrupt_held():  # the chunk's steps reach every observer, or Ctrl-C came before them
+                reached = run(ref, k, k_end)
+                self._k = reached
+                n = plan.rows
+                if n:
+                    ks, ts, rows = self._record_k[:n], self._record_t[:n], self._record[:n]
+                    for o in observers:
+                        o.steps_complete(ks, ts, rows)
             if plan.fail_port >= 0:
                 raise _Failed(plan.fail_port, FUNCTIONS.get(plan.fail_function, "fmi2?"), plan.fail_status,
                               plan.fail_k)

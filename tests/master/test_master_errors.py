@@ -103,3 +103,72 @@ class TestDiscard:
         with h5py.File(h5) as f:
             np.testing.assert_array_equal(f["results"]["time"], err.result["time"])
         sim.close()
+
+
+class TestAdvice:
+    """What to do depends on the cause, as the FMU's log gives it."""
+
+    STEP_REFUSED = ("[ERROR] logStatusError: fmi2DoStep: CommunicationStepError: communication step 0.00025 s "
+                    "at t = 0 s is not a whole multiple of the controller's sample period sample_period = "
+                    "0.0005 s; run the master at a multiple of 0.0005 s or set sample_period")
+
+    @pytest.mark.parametrize("status", [2, 3], ids=["discard", "error"])
+    def test_a_step_that_is_not_a_multiple_of_the_period_asks_for_a_multiple(self, status):
+        err = FMICallError("controller", "fmi2DoStep", status, 0.0, [self.STEP_REFUSED], step_index=0)
+        assert err.refused_step_multiple() == "0.0005"
+        assert "a step that is a whole multiple of 0.0005 s" in str(err)
+        assert "try a smaller step size" not in str(err)
+
+    def test_fmi3_too(self):
+        err = FMICallError("controller", "fmi3DoStep", 3, 0.0, [self.STEP_REFUSED.replace("fmi2", "fmi3")])
+        assert "a step that is a whole multiple of 0.0005 s" in str(err)
+
+    def test_a_discard_without_that_cause_keeps_the_smaller_step(self):
+        err = FMICallError("plant", "fmi2DoStep", 2, 0.1, ["state diverged"])
+        assert err.refused_step_multiple() is None
+        assert "try a smaller step size" in str(err)
+
+    def test_the_result_hint_is_for_python_callers_only(self):
+        err = FMICallError("plant", "fmi2DoStep", 3, 0.1, ["boom"])
+        assert str(err).endswith(FMICallError.RESULT_HINT)
+        assert FMICallError.RESULT_HINT not in err.describe(result_hint=False)
+        assert err.describe(result_hint=False) == str(err)[:-len(FMICallError.RESULT_HINT) - 1]
+
+
+@pytest.mark.fmu
+def test_ctrl_c_between_two_observers_leaves_them_with_the_same_rows(default_ssp):
+    """The kernel hands each block of rows to the observers one after the other; a Ctrl-C that came while
+    the first took its block left the second a block short (the CLI said "partial results: 12489 rows",
+    then "written ... (16585 rows)"). The interrupt is held until every observer has the block."""
+    import os
+    import signal
+
+    from cosim import MemoryRecorder
+    from cosim.master.recording import Observer
+
+    class Interrupter(Observer):
+        rows = 0
+
+        def steps_complete(self, step_indices, times, rows):
+            self.rows += len(times)
+            if self.rows > 1000:
+                os.kill(os.getpid(), signal.SIGINT)  # as Ctrl-C: delivered to Python's handler
+
+        def simulation_initialized(self, step_index, time, bus):
+            self.rows += 1
+
+        def step_complete(self, step_index, time, bus):
+            self.rows += 1
+
+    first, memory = Interrupter(), MemoryRecorder(["plant.payload.pose[1]"])
+    sim = Simulation(default_ssp, recorders=[first, memory], record=False)
+    try:
+        sim.initialize()
+        if sim._kernel_plan() is None:
+            pytest.skip("the compiled stepping kernel is not available")
+        with pytest.raises(KeyboardInterrupt):
+            sim.step_until(20.0)
+        assert first.rows > 1000
+        assert len(memory) == first.rows
+    finally:
+        sim.close()
