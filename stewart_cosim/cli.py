@@ -80,7 +80,7 @@ EXIT_BROKEN_PIPE = 141
 #: error class -> (exit code, what failed, what to do); checked in this order (most specific first)
 EXIT_CODES: List[Tuple[type, int, str, str]] = [
     (FMICallError, 3, "an FMI call failed",
-     "See the FMU's log above; results recorded up to the failure were written."),
+     "See the FMU's log above; results recorded up to the failure were written (NAME.partial.csv)."),
     (ConnectionCheckError, 4, "the system's connections are inconsistent",
      "Fix the connections or connectors in the SSD (or the FMU that does not match them); "
      "`stewart-cosim validate SSP` lists every problem."),
@@ -104,7 +104,7 @@ exit codes:
   0    success
   1    validate found problems
   2    usage error (bad option or value)
-  3    an FMI call failed (FMICallError; partial results are written)
+  3    an FMI call failed (FMICallError; partial results go to NAME.partial.csv)
   4    connection check failed (ConnectionCheckError)
   5    malformed or unsupported SSP (SSPError)
   6    a parameter or start value cannot be applied (ParameterBindingError)
@@ -112,7 +112,7 @@ exit codes:
   8    an FMU build failed (BuildError)
   9    other co-simulation error, or a missing optional package (e.g. h5py)
   10   the Dask cluster could not run the work (--scheduler unreachable, no workers, points lost)
-  130  interrupted (Ctrl-C; partial results are written)
+  130  interrupted (Ctrl-C; partial results go to NAME.partial.csv)
   141  standard output closed early (e.g. piped into head)"""
 
 WORKFLOW = """\
@@ -380,9 +380,11 @@ def _add_run(sub) -> argparse.ArgumentParser:
             Results: a CSV (default BUILD_DIR/results/run.csv; --csv FILE elsewhere, --no-csv for
             none) with a time column and the --output variables (default: every output of every
             component), every value at full precision; optionally HDF5 (--hdf5, needs h5py) and a
-            plot of a few variables (--plot). Files are streamed while the run goes, so a run that
-            fails keeps what was computed up to the failure. A progress bar shows on long runs
-            (> ~2 s of wall time) when stderr is a terminal.
+            plot of a few variables (--plot). Files are streamed while the run goes into NAME.partial.csv
+            (NAME.partial.h5) beside the file asked for, which the run renames to NAME.csv when it
+            completes: a run that fails (an error, Ctrl-C, a crash) leaves the last complete run's file
+            as it was and keeps what it computed up to the failure in NAME.partial.csv, and says so.
+            A progress bar shows on long runs (> ~2 s of wall time) when stderr is a terminal.
 
             Variables are named component.variable, as in fmus/INTERFACE.md: plant.payload.pose[1]
             (payload x [m]), controller.leg.force[3] [N], excitation.base.pose[1] [m], ... (quote
@@ -419,7 +421,8 @@ def _add_run(sub) -> argparse.ArgumentParser:
     p.add_argument("--durable", action="store_true",
                    help="hand every row of the CSV/HDF5 files to the OS as soon as its step completes, so a "
                         "crash of this process keeps every completed row (free for CSV; costly for HDF5, "
-                        "see benchmarks/README.md)")
+                        "see benchmarks/README.md); the rows go to NAME.partial.csv as without --durable, "
+                        "renamed when the run completes, so after a crash they are there")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show a progress bar (default: on for runs longer than ~2 s when stderr is a terminal)")
     p.add_argument("--tolerance", type=_positive_float, metavar="TOL",
@@ -475,11 +478,14 @@ def _cmd_run(args) -> int:
     csv_path = None if args.no_csv else Path(args.csv) if args.csv else build_dir / "results" / "run.csv"
     outputs = args.output or None
     recorders = []
+    finals: Dict[int, Path] = {}  # id(recorder) -> the file it becomes when the run completes
     if csv_path is not None:
-        recorders.append(CSVRecorder(csv_path, outputs, args.decimation, durable=args.durable))
+        recorders.append(CSVRecorder(partial_path(csv_path), outputs, args.decimation, durable=args.durable))
+        finals[id(recorders[-1])] = csv_path
     if args.hdf5:
         try:
-            recorders.append(HDF5Recorder(args.hdf5, outputs, args.decimation, durable=args.durable))
+            recorders.append(HDF5Recorder(partial_path(args.hdf5), outputs, args.decimation, durable=args.durable))
+            finals[id(recorders[-1])] = Path(args.hdf5)
         except ImportError as e:
             raise CosimError(f"--hdf5 needs h5py: {e}; install it with `pip install h5py` "
                              "(or `pip install stewart-cosim[hdf5]`), or use --csv") from None
@@ -531,10 +537,15 @@ def _cmd_run(args) -> int:
             t_steps = time.perf_counter() - t0
         except BaseException:
             t_steps = time.perf_counter() - t0
-            _report_partial(sim, summary, recorders, args)
+            sim.close()  # the files complete up to the failure
+            args.after_error = _report_partial(sim, summary, recorders, finals, args)
             raise
     finally:
         sim.close()
+    for r in recorders:  # the run is complete: its files take the names asked for
+        if id(r) in finals and r.layout is not None:
+            os.replace(r.path, finals[id(r)])
+            r.path = finals[id(r)]
     n = sim.step_index
     if sim.terminated_by is not None:
         _say(f"stopped     {sim.terminated_by}: the run ends there, every row up to it kept")
@@ -614,28 +625,48 @@ def _report_files(recorders) -> None:
             _say(f"{kind:<11} {_rel(r.path)}  ({r.rows_written} rows x {1 + len(r.names)} columns)")
 
 
-def _report_partial(sim, summary, recorders, args) -> None:
-    """After a failed run: say what was kept.
+def partial_path(path) -> Path:
+    """Where a run streams the file ``path`` until it completes: ``run.csv`` -> ``run.partial.csv``."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.partial{path.suffix}")
 
-    The CSV and HDF5 recorders stream while the run goes; on an error the master
-    flushes and closes them before raising, so the files hold every row recorded up
-    to the failure (what the master's in-memory ``.result`` would hold).
+
+def _report_partial(sim, summary, recorders, finals: Dict[int, Path], args) -> List[str]:
+    """After a failed run: what was kept, and where (lines for stderr, printed after the error).
+
+    The CSV and HDF5 recorders stream into ``NAME.partial.csv`` while the run goes; the
+    master flushes and closes them on an error or Ctrl-C, so each holds every row up to
+    the failure. It stays under that name: ``NAME.csv``, from the last complete run, is
+    left as it was. The count is the file's own (row i is communication point
+    ``i * decimation``, the start row included), so it is the number of rows in it.
     """
-    res = summary.result() if summary.layout is not None else None
-    rows = 0 if res is None else len(res)
-    if rows:
-        print(f"partial results: {rows} rows, t = {res['time'][0]:g} .. {res['time'][-1]:g} s", file=sys.stderr)
-    else:
-        print("partial results: nothing was recorded before the error", file=sys.stderr)
+    lines: List[str] = []
     for r in recorders:
-        if hasattr(r, "rows_written") and r.layout is not None:
-            print(f"  written to {_rel(r.path)} ({r.rows_written} rows)", file=sys.stderr)
-    if args.plot and rows:
+        if id(r) not in finals or r.layout is None:
+            continue
+        final = finals[id(r)]
+        kept = (f"{_rel(final)}, from the last complete run, is left as it was" if final.exists()
+                else f"no {_rel(final)} was written")
+        if r.rows_written == 0:
+            r.path.unlink(missing_ok=True)
+            lines.append(f"partial results: nothing was recorded before the error ({kept})")
+            continue
+        t_last = sim.time_of((r.rows_written - 1) * r.decimation)
+        rows = f"{r.rows_written} row" + ("s" if r.rows_written != 1 else "")
+        lines.append(f"partial results: {rows}, t = {sim.start_time:g} .. {t_last:g} s, written to "
+                     f"{_rel(r.path)} ({kept})")
+    if not lines:
+        n = len(summary) if summary.layout is not None else 0
+        lines.append(f"partial results: {n} rows recorded, no file written (--no-csv)" if n
+                     else "partial results: nothing was recorded before the error")
+    res = summary.result() if summary.layout is not None else None
+    if args.plot and res is not None and len(res):
         try:
             _plot(res, summary, Path(args.plot), sim)
-            print(f"  plotted to {_rel(args.plot)}", file=sys.stderr)
+            lines.append(f"  plotted to {_rel(args.plot)}")
         except Exception as e:  # the run's error matters more than the plot's
-            print(f"  (plot failed: {e})", file=sys.stderr)
+            lines.append(f"  (plot failed: {e})")
+    return lines
 
 
 def _plot(res: np.ndarray, rec, path: Path, sim) -> None:
@@ -925,6 +956,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     return _main(list(sys.argv[1:] if argv is None else argv))
 
 
+def _print_after_error(args) -> None:
+    """What a handler said should follow its error (``args.after_error``: where partial results are)."""
+    for line in getattr(args, "after_error", None) or ():
+        print(line, file=sys.stderr)
+
+
 def _main(argv: List[str]) -> int:
     parser = build_parser()
     try:
@@ -942,6 +979,7 @@ def _main(argv: List[str]) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         print(f"{PROG} {args.command}: interrupted", file=sys.stderr)
+        _print_after_error(args)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # stdout closed early (| head): stop quietly, as a C tool killed by SIGPIPE
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -952,10 +990,12 @@ def _main(argv: List[str]) -> int:
         message = str(e)
         if isinstance(e, FMICallError):
             todo = ""  # its message ends with what to do
+            message = e.describe(result_hint=False)  # where the results are is said below, not .result
         print(f"{PROG} {args.command}: error: {what} ({type(e).__name__}, exit code {code}):", file=sys.stderr)
         print(textwrap.indent(message, "  "), file=sys.stderr)
         if todo:
             print(textwrap.indent(textwrap.fill(todo, 96), "  "), file=sys.stderr)
+        _print_after_error(args)
         return code
     finally:
         restore_logging()

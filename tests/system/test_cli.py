@@ -269,8 +269,9 @@ class TestRunErrors:
         code, _, err = cli("run", default_system.ssp, "--stop-time", "1", "--csv", tmp_path / "r.csv",
                            "--build-dir", tmp_path)
         assert code == 130 and "interrupted" in err
-        assert "partial results: 201 rows, t = 0 .. 0.1 s" in err
-        assert len(read_csv(tmp_path / "r.csv")) == 201
+        assert f"partial results: 201 rows, t = 0 .. 0.1 s, written to {tmp_path / 'r.partial.csv'}" in err
+        assert len(read_csv(tmp_path / "r.partial.csv")) == 201
+        assert not (tmp_path / "r.csv").exists()
 
     def test_missing_ssp(self, cli, tmp_path):
         code, _, err = cli("run", tmp_path / "nothere.ssp")
@@ -289,10 +290,42 @@ class TestRunErrors:
         assert code == 3
         assert "fmi2DoStep of component 'plant' returned fmi2Discard at t = 0.05 s" in err
         assert "the payload state diverged" in err  # the FMU's log
-        assert "partial results: 101 rows, t = 0 .. 0.05 s" in err
-        res = read_csv(tmp_path / "r.csv")
+        assert "partial results: 101 rows, t = 0 .. 0.05 s, written to" in err
+        res = read_csv(tmp_path / "r.partial.csv")
         assert len(res) == 101 and res["time"][-1] == 0.05
         assert (tmp_path / "r.png").is_file()
+
+    def test_a_failed_run_leaves_the_last_complete_file_as_it_was(self, cli, default_system, tmp_path):
+        """It used to overwrite r.csv with the header and the one row before the failure; the rows of a
+        failed run go to r.partial.csv, and the message says where, not "the exception's .result"."""
+        csv = tmp_path / "r.csv"
+        code, out, _ = cli("run", default_system.ssp, "--stop-time", "0.05", "--csv", csv, "--build-dir", tmp_path)
+        assert code == 0 and f"csv         {csv}  (101 rows" in out
+        assert not (tmp_path / "r.partial.csv").exists()  # renamed when the run completed
+        good = csv.read_bytes()
+        code, _, err = cli("run", default_system.ssp, "--stop-time", "0.05", "--step", "0.00025", "--csv", csv,
+                           "--build-dir", tmp_path)
+        assert code == 3
+        assert csv.read_bytes() == good
+        assert (f"partial results: 1 row, t = 0 .. 0 s, written to {tmp_path / 'r.partial.csv'} ({csv}, from the "
+                "last complete run, is left as it was)") in err
+        assert len(read_csv(tmp_path / "r.partial.csv")) == 1
+        assert "exception's .result" not in err
+        # the advice fits the cause: the controller asked for a multiple of its sample period
+        assert "a step that is a whole multiple of 0.0005 s" in err
+        assert "smaller step" not in err.replace("a smaller step does not help", "")
+        # the error comes first, then where the results are
+        assert err.index("error: an FMI call failed") < err.index("partial results:")
+
+    def test_durable_rows_go_to_the_partial_file_too(self, cli, default_system, tmp_path):
+        csv = tmp_path / "d.csv"
+        code, _, err = cli("run", default_system.ssp, "--stop-time", "0.05", "--step", "0.00025", "--csv", csv,
+                           "--durable", "--build-dir", tmp_path)
+        assert code == 3 and not csv.exists()
+        assert len(read_csv(tmp_path / "d.partial.csv")) == 1
+        code, _, _ = cli("run", default_system.ssp, "--stop-time", "0.05", "--csv", csv, "--durable",
+                         "--build-dir", tmp_path)
+        assert code == 0 and len(read_csv(csv)) == 101
 
 
 def test_build_failure_exits_8(cli, tmp_path, monkeypatch):
