@@ -25,6 +25,7 @@ __all__ = [
     "SSPError",
     "ParameterBindingError",
     "UnknownVariableError",
+    "UnknownParameterSetError",
     "STATUS_NAMES",
     "close_matches",
 ]
@@ -268,6 +269,36 @@ class UnknownVariableError(CosimError, LookupError):
         if self.close_matches:
             message += " Did you mean: " + ", ".join(repr(m) for m in self.close_matches) + "?"
         super().__init__(message, result=result)
+
+    def __str__(self) -> str:  # LookupError would quote the message like a KeyError
+        return self.args[0]
+
+
+class UnknownParameterSetError(SSPError, LookupError):
+    """A parameter set asked for by name (``--parameter-set NAME``) is not in the package.
+
+    Not a malformed package: the name is wrong. A :class:`SSPError` still, so callers
+    that catch those keep working.
+
+    Parameters
+    ----------
+    name : str
+        The name as given.
+    available : sequence of str
+        The names of the package's parameter sets (each once, in the order given).
+    file : str, optional
+        The package.
+    """
+
+    def __init__(self, name: str, available: Sequence[str], *, file: Optional[str] = None, result=None):
+        self.name = name
+        self.available = list(dict.fromkeys(available))
+        self.close_matches = close_matches(name, self.available, n=3)
+        message = (f"no parameter set named {name!r}; the package's parameter sets are "
+                   f"{', '.join(self.available) or 'none'} (or give an .ssv file).")
+        if self.close_matches:
+            message += " Did you mean: " + ", ".join(repr(m) for m in self.close_matches) + "?"
+        super().__init__(message, file=file, result=result)
 
     def __str__(self) -> str:  # LookupError would quote the message like a KeyError
         return self.args[0]

@@ -31,7 +31,8 @@ Exit codes
 call failed (:class:`~cosim.errors.FMICallError`); 4 connection check failed
 (:class:`~cosim.errors.ConnectionCheckError`); 5 malformed or unsupported SSP
 (:class:`~cosim.errors.SSPError`); 6 a parameter or start value cannot be applied
-(:class:`~cosim.errors.ParameterBindingError`); 7 unknown variable name
+(:class:`~cosim.errors.ParameterBindingError`), or the named parameter set is not in the package
+(:class:`~cosim.errors.UnknownParameterSetError`); 7 unknown variable name
 (:class:`~cosim.errors.UnknownVariableError`); 8 an FMU build failed
 (:class:`~stewart_cosim.build.BuildError`); 9 any other error of the master
 (:class:`~cosim.errors.CosimError`) or a missing optional package; 10 the Dask cluster could
@@ -62,7 +63,7 @@ from cosim import __version__
 from stewart_cosim.build import FMU_SOURCES, BuildError
 from cosim.analysis.cluster import ClusterError
 from cosim.errors import (ConnectionCheckError, CosimError, FMICallError, ParameterBindingError, SSPError,
-                          UnknownVariableError)
+                          UnknownParameterSetError, UnknownVariableError, close_matches)
 from cosim.master.recording import MemoryRecorder
 from stewart_cosim.system import DEFAULT_BUILD, PACKAGE_NAME
 
@@ -84,11 +85,14 @@ EXIT_CODES: List[Tuple[type, int, str, str]] = [
     (ConnectionCheckError, 4, "the system's connections are inconsistent",
      "Fix the connections or connectors in the SSD (or the FMU that does not match them); "
      "`stewart-cosim validate SSP` lists every problem."),
-    (SSPError, 5, "the SSP cannot be used",
-     "Check the file named above; `stewart-cosim validate SSP` checks it against the SSP 1.0 schemas."),
     (ParameterBindingError, 6, "a parameter or start value cannot be applied",
      "Check the name and value (--set component.variable=value, --parameter-set NAME); "
      "`stewart-cosim params` lists every parameter with its unit."),
+    (UnknownParameterSetError, 6, "the parameter set is unknown",
+     "Give one of the package's parameter sets (listed above) or an .ssv file to --parameter-set; "
+     "`stewart-cosim validate SSP` lists the package's files."),
+    (SSPError, 5, "the SSP cannot be used",
+     "Check the file named above; `stewart-cosim validate SSP` checks it against the SSP 1.0 schemas."),
     (UnknownVariableError, 7, "a variable name is unknown",
      "Names are component.variable (e.g. plant.payload.pose[1], see fmus/INTERFACE.md); "
      "`stewart-cosim params` lists the parameters."),
@@ -107,7 +111,8 @@ exit codes:
   3    an FMI call failed (FMICallError; partial results go to NAME.partial.csv)
   4    connection check failed (ConnectionCheckError)
   5    malformed or unsupported SSP (SSPError)
-  6    a parameter or start value cannot be applied (ParameterBindingError)
+  6    a parameter or start value cannot be applied (ParameterBindingError), or the
+       parameter set named is not in the package (UnknownParameterSetError)
   7    unknown variable name (UnknownVariableError)
   8    an FMU build failed (BuildError)
   9    other co-simulation error, or a missing optional package (e.g. h5py)
@@ -153,6 +158,18 @@ def register(add_parser: Callable[[Any], argparse.ArgumentParser]) -> Callable[[
     return add_parser
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser, whose "invalid choice" (a mistyped command, --scheme, ...) says "did you mean"."""
+
+    def error(self, message: str):
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            hint = close_matches(m.group(1), re.findall(r"'([^']*)'", m.group(2)), n=1)
+            if hint:
+                message += f"; did you mean {hint[0]!r}?"
+        super().error(message)
+
+
 class _Formatter(argparse.RawDescriptionHelpFormatter):
     """Keep the descriptions' line breaks; show defaults where the help mentions them."""
 
@@ -162,7 +179,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``stewart-cosim`` parser with every registered subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog=PROG, formatter_class=_Formatter,
         description="FMI 2.0 co-simulation of a hybrid six-axis Stewart vibration isolation platform "
                     "with a MIMO LADRC controller:\nbuild the FMUs, pack, validate and run the SSP system, "
@@ -781,9 +798,11 @@ def _add_params(sub) -> argparse.ArgumentParser:
               stewart-cosim params
               stewart-cosim params --component controller --parameter-set ladrc_100_100
               stewart-cosim params --json > build/params.json
-              stewart-cosim params --ssp build/StewartIsolation.ssp --set excitation.amplitude=1e-3"""),
+              stewart-cosim params build/StewartIsolation.ssp --set excitation.amplitude=1e-3"""),
         epilog=EXIT_CODE_HELP)
-    add_system_arguments(p, positional=False)
+    add_system_arguments(p)
+    p.add_argument("--ssp", dest="ssp_option", metavar="SSP",
+                   help="deprecated (goes in 0.4): give the system as the first argument, as every command takes it")
     p.add_argument("--json", action="store_true",
                    help='machine-readable output: {"system": {...}, "components": {"plant": '
                         '{"geometry.base_joint[1,1]": {"value": ..., "unit": "m", "source": '
@@ -805,14 +824,19 @@ def _fmt(value: Any) -> str:
 def _cmd_params(args) -> int:
     from stewart_cosim.inspection import parameter_table
 
+    if args.ssp_option is not None:
+        if args.ssp is not None:
+            raise UsageError(f"the system is given twice, {args.ssp!r} and --ssp {args.ssp_option!r}: give it "
+                             "once, as the first argument")
+        print(f"{PROG} params: note: --ssp is deprecated and goes in 0.4; give the system as the first argument: "
+              f"{PROG} params {args.ssp_option}", file=sys.stderr)
+        args.ssp = args.ssp_option
     runnable, start_values = open_system(args)
     table = parameter_table(runnable.path, parameter_set=args.parameter_set or None, start_values=start_values,
                             ssd_name=runnable.ssd_name)
     comps = table["components"]
     unknown = [c for c in args.component if c not in comps]
     if unknown:
-        from cosim.errors import close_matches
-
         hint = close_matches(unknown[0], list(comps))
         raise UsageError(f"--component {unknown[0]!r}: the system's components are {', '.join(comps)}"
                          + (f" (did you mean {hint[0]!r}?)" if hint else ""))

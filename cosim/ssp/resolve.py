@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 
-from cosim.errors import SSPError
+from cosim.errors import SSPError, UnknownParameterSetError
 from cosim.ssp.model import ParameterAssignment, ParameterBinding, ParameterSet, SystemStructure
 from cosim.ssp.package import SSPPackage
 from cosim.ssp.read import _parameter_set_from_element, read_ssv
@@ -100,8 +100,11 @@ def find_parameter_set(package: Union[SSPPackage, str, os.PathLike], name: str) 
 
     Raises
     ------
+    UnknownParameterSetError
+        If none matches (an :class:`SSPError`; the message lists the package's sets, each once, and the
+        close matches).
     SSPError
-        If none matches (the message lists the sets the package holds), or several do.
+        If several do.
     """
     package = package if isinstance(package, SSPPackage) else SSPPackage(package)
     found, available = [], []
@@ -116,8 +119,7 @@ def find_parameter_set(package: Union[SSPPackage, str, os.PathLike], name: str) 
         if root.get("name") == name:
             found.append((m, root))
     if not found:
-        raise SSPError(f"no parameter set named {name!r}; the package holds: {sorted(filter(None, available))}",
-                       file=str(package.path))
+        raise UnknownParameterSetError(name, sorted(set(filter(None, available))), file=str(package.path))
     if len(found) > 1:
         raise SSPError(f"parameter set name {name!r} is ambiguous: {[m for m, _ in found]}", file=str(package.path))
     m, root = found[0]

@@ -69,6 +69,9 @@ class TestHelp:
         pytest.param(["run", "--stop-time", "-1"], "must be a positive number", id="negative-stop-time"),
         pytest.param(["run", "--scheme", "euler"], "invalid choice", id="unknown-scheme"),
         pytest.param(["frobnicate"], "invalid choice", id="unknown-command"),
+        pytest.param(["rnu"], "invalid choice: 'rnu' (choose from 'build', 'run', ", id="mistyped-command"),
+        pytest.param(["rnu"], "; did you mean 'run'?", id="mistyped-command-did-you-mean"),
+        pytest.param(["run", "--scheme", "jacobbi"], "did you mean 'jacobi'?", id="mistyped-scheme"),
     ])
     def test_usage_errors_exit_2(self, cli, argv, message):
         code, _, err = cli(*argv)
@@ -217,7 +220,9 @@ class TestRunErrors:
                      id="set-without-value"),
         pytest.param(["--output", "plant.payload.pos[1]"], 7, ["'payload.pos[1]'", "'plant.payload.pose[1]'"],
                      id="unknown-output"),
-        pytest.param(["--parameter-set", "pasive"], 5, ["'pasive'", "passive"], id="unknown-parameter-set"),
+        pytest.param(["--parameter-set", "pasive"], 6,
+                     ["no parameter set named 'pasive'; the package's parameter sets are default, ladrc_100_100,",
+                      "Did you mean: 'passive'?", "the parameter set is unknown"], id="unknown-parameter-set"),
         pytest.param(["--set", "controller.omega_o=-1"], 3, ["ParameterError", "omega_o = -1.0",
                                                              "must be finite and > 0"],
                      id="parameter-out-of-range"),
@@ -229,8 +234,7 @@ class TestRunErrors:
         for n in names:
             assert n in err
         if code != 2:
-            cls = next(c for c, k, _, _ in EXIT_CODES if k == code)
-            assert f"({cls.__name__}, exit code {code})" in err
+            assert any(f"({c.__name__}, exit code {code})" in err for c, k, _, _ in EXIT_CODES if k == code)
 
     @pytest.mark.parametrize("command", ["run", "validate"])
     def test_a_stepping_order_naming_a_missing_component_is_a_message(self, cli, default_system, tmp_path, command):
@@ -429,7 +433,7 @@ class TestValidate:
 @pytest.mark.fmu
 class TestParams:
     def params_json(self, cli, default_system, *extra):
-        code, out, _ = cli("params", "--json", "--ssp", default_system.ssp, *extra)
+        code, out, _ = cli("params", default_system.ssp, "--json", *extra)
         assert code == 0
         return json.loads(out)
 
@@ -468,18 +472,25 @@ class TestParams:
         assert entry["value"] == value and entry["source"] == source
 
     def test_text_listing(self, cli, default_system):
-        code, out, _ = cli("params", "--ssp", default_system.ssp, "--component", "controller")
+        code, out, _ = cli("params", default_system.ssp, "--component", "controller")
         assert code == 0
         assert "controller (resources/LADRC.fmu):" in out and "plant (" not in out
         line = next(l for l in out.splitlines() if l.split() and l.split()[0] == "omega_c")
         assert line.split()[1:] == ["500.0", "rad/s", "resources/controller.ssv"]
 
     def test_unknown_component_is_a_usage_error(self, cli, default_system):
-        code, _, err = cli("params", "--ssp", default_system.ssp, "--component", "controler")
+        code, _, err = cli("params", default_system.ssp, "--component", "controler")
         assert code == 2 and "did you mean 'controller'" in err
 
+    def test_ssp_option_still_works_with_a_deprecation_note(self, cli, default_system):
+        code, out, err = cli("params", "--ssp", default_system.ssp, "--component", "excitation")
+        assert code == 0 and "excitation (resources/BaseExcitation.fmu):" in out
+        assert "--ssp is deprecated and goes in 0.4; give the system as the first argument" in err
+        code, _, err = cli("params", default_system.ssp, "--ssp", default_system.ssp)
+        assert code == 2 and "the system is given twice" in err
+
     def test_unknown_set_name(self, cli, default_system):
-        code, _, err = cli("params", "--ssp", default_system.ssp, "--set", "plant.geometry.base_joint[7,1]=0")
+        code, _, err = cli("params", default_system.ssp, "--set", "plant.geometry.base_joint[7,1]=0")
         assert code == 6 and "'geometry.base_joint[7,1]'" in err
 
 
