@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import logging
 import os
 import tempfile
 import time
@@ -130,6 +131,12 @@ def _quiet_tracebacks() -> Callable[[], None]:
     return remove
 
 
+_log = logging.getLogger(__name__)
+
+#: whether the local cluster's dashboard address was logged (once per process)
+_DASHBOARD_SAID = False
+
+
 def connect(cluster) -> Tuple[Any, Callable[[], None]]:
     """A ``dask.distributed.Client`` for ``cluster`` and a function that closes what was opened here.
 
@@ -177,9 +184,16 @@ def connect(cluster) -> Tuple[Any, Callable[[], None]]:
     # the FMUs only add CPU time); the spawned workers read this at their numpy import
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    # dashboard_address=None is Dask's default, port 8787: with another cluster running, each
+    # LocalCluster (frf and regress start one per curve) warned "Port 8787 is already in use";
+    # ":0" takes a free port without a word, and its address is logged once per process
+    local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                          silence_logs=logging.WARNING)
     client = Client(local)
+    global _DASHBOARD_SAID
+    if not _DASHBOARD_SAID:
+        _DASHBOARD_SAID = True
+        _log.info("Dask dashboard of the local cluster: %s", client.dashboard_link)
 
     def close() -> None:
         client.close()

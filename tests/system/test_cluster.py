@@ -441,3 +441,35 @@ def _strip_times(x):
     if isinstance(x, list):
         return [_strip_times(v) for v in x]
     return x
+
+
+def test_a_busy_dashboard_port_is_no_warning(caplog):
+    """With another Dask cluster on port 8787, every LocalCluster warned "Port 8787 is already in use"
+    (frf and regress start one per curve: four times); the dashboard takes a free port, said once."""
+    import logging
+    import socket
+    import warnings
+
+    from cosim.analysis import cluster
+
+    holder = socket.socket()
+    try:
+        holder.bind(("127.0.0.1", 8787))
+        holder.listen()
+    except OSError:
+        pass  # taken already: by another cluster, as in the report
+    said_before = cluster._DASHBOARD_SAID
+    cluster._DASHBOARD_SAID = False
+    try:
+        with warnings.catch_warnings(record=True) as caught, caplog.at_level(logging.INFO, "cosim"):
+            warnings.simplefilter("always")
+            for _ in range(2):
+                client, close = cluster.connect(1)
+                close()
+    finally:
+        holder.close()
+        cluster._DASHBOARD_SAID = said_before
+    assert not [w for w in caught if "already in use" in str(w.message)]
+    said = [r.getMessage() for r in caplog.records
+            if r.name == "cosim.analysis.cluster" and "dashboard" in r.getMessage()]
+    assert len(said) == 1 and "http://" in said[0]
