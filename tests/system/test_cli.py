@@ -69,6 +69,9 @@ class TestHelp:
         pytest.param(["run", "--stop-time", "-1"], "must be a positive number", id="negative-stop-time"),
         pytest.param(["run", "--scheme", "euler"], "invalid choice", id="unknown-scheme"),
         pytest.param(["frobnicate"], "invalid choice", id="unknown-command"),
+        pytest.param(["rnu"], "invalid choice: 'rnu' (choose from 'build', 'run', ", id="mistyped-command"),
+        pytest.param(["rnu"], "; did you mean 'run'?", id="mistyped-command-did-you-mean"),
+        pytest.param(["run", "--scheme", "jacobbi"], "did you mean 'jacobi'?", id="mistyped-scheme"),
     ])
     def test_usage_errors_exit_2(self, cli, argv, message):
         code, _, err = cli(*argv)
@@ -217,7 +220,9 @@ class TestRunErrors:
                      id="set-without-value"),
         pytest.param(["--output", "plant.payload.pos[1]"], 7, ["'payload.pos[1]'", "'plant.payload.pose[1]'"],
                      id="unknown-output"),
-        pytest.param(["--parameter-set", "pasive"], 5, ["'pasive'", "passive"], id="unknown-parameter-set"),
+        pytest.param(["--parameter-set", "pasive"], 6,
+                     ["no parameter set named 'pasive'; the package's parameter sets are default, ladrc_100_100,",
+                      "Did you mean: 'passive'?", "the parameter set is unknown"], id="unknown-parameter-set"),
         pytest.param(["--set", "controller.omega_o=-1"], 3, ["ParameterError", "omega_o = -1.0",
                                                              "must be finite and > 0"],
                      id="parameter-out-of-range"),
@@ -229,8 +234,7 @@ class TestRunErrors:
         for n in names:
             assert n in err
         if code != 2:
-            cls = next(c for c, k, _, _ in EXIT_CODES if k == code)
-            assert f"({cls.__name__}, exit code {code})" in err
+            assert any(f"({c.__name__}, exit code {code})" in err for c, k, _, _ in EXIT_CODES if k == code)
 
     @pytest.mark.parametrize("command", ["run", "validate"])
     def test_a_stepping_order_naming_a_missing_component_is_a_message(self, cli, default_system, tmp_path, command):
@@ -269,8 +273,9 @@ class TestRunErrors:
         code, _, err = cli("run", default_system.ssp, "--stop-time", "1", "--csv", tmp_path / "r.csv",
                            "--build-dir", tmp_path)
         assert code == 130 and "interrupted" in err
-        assert "partial results: 201 rows, t = 0 .. 0.1 s" in err
-        assert len(read_csv(tmp_path / "r.csv")) == 201
+        assert f"partial results: 201 rows, t = 0 .. 0.1 s, written to {tmp_path / 'r.partial.csv'}" in err
+        assert len(read_csv(tmp_path / "r.partial.csv")) == 201
+        assert not (tmp_path / "r.csv").exists()
 
     def test_missing_ssp(self, cli, tmp_path):
         code, _, err = cli("run", tmp_path / "nothere.ssp")
@@ -289,10 +294,42 @@ class TestRunErrors:
         assert code == 3
         assert "fmi2DoStep of component 'plant' returned fmi2Discard at t = 0.05 s" in err
         assert "the payload state diverged" in err  # the FMU's log
-        assert "partial results: 101 rows, t = 0 .. 0.05 s" in err
-        res = read_csv(tmp_path / "r.csv")
+        assert "partial results: 101 rows, t = 0 .. 0.05 s, written to" in err
+        res = read_csv(tmp_path / "r.partial.csv")
         assert len(res) == 101 and res["time"][-1] == 0.05
         assert (tmp_path / "r.png").is_file()
+
+    def test_a_failed_run_leaves_the_last_complete_file_as_it_was(self, cli, default_system, tmp_path):
+        """It used to overwrite r.csv with the header and the one row before the failure; the rows of a
+        failed run go to r.partial.csv, and the message says where, not "the exception's .result"."""
+        csv = tmp_path / "r.csv"
+        code, out, _ = cli("run", default_system.ssp, "--stop-time", "0.05", "--csv", csv, "--build-dir", tmp_path)
+        assert code == 0 and f"csv         {csv}  (101 rows" in out
+        assert not (tmp_path / "r.partial.csv").exists()  # renamed when the run completed
+        good = csv.read_bytes()
+        code, _, err = cli("run", default_system.ssp, "--stop-time", "0.05", "--step", "0.00025", "--csv", csv,
+                           "--build-dir", tmp_path)
+        assert code == 3
+        assert csv.read_bytes() == good
+        assert (f"partial results: 1 row, t = 0 .. 0 s, written to {tmp_path / 'r.partial.csv'} ({csv}, from the "
+                "last complete run, is left as it was)") in err
+        assert len(read_csv(tmp_path / "r.partial.csv")) == 1
+        assert "exception's .result" not in err
+        # the advice fits the cause: the controller asked for a multiple of its sample period
+        assert "a step that is a whole multiple of 0.0005 s" in err
+        assert "smaller step" not in err.replace("a smaller step does not help", "")
+        # the error comes first, then where the results are
+        assert err.index("error: an FMI call failed") < err.index("partial results:")
+
+    def test_durable_rows_go_to_the_partial_file_too(self, cli, default_system, tmp_path):
+        csv = tmp_path / "d.csv"
+        code, _, err = cli("run", default_system.ssp, "--stop-time", "0.05", "--step", "0.00025", "--csv", csv,
+                           "--durable", "--build-dir", tmp_path)
+        assert code == 3 and not csv.exists()
+        assert len(read_csv(tmp_path / "d.partial.csv")) == 1
+        code, _, _ = cli("run", default_system.ssp, "--stop-time", "0.05", "--csv", csv, "--durable",
+                         "--build-dir", tmp_path)
+        assert code == 0 and len(read_csv(csv)) == 101
 
 
 def test_build_failure_exits_8(cli, tmp_path, monkeypatch):
@@ -396,7 +433,7 @@ class TestValidate:
 @pytest.mark.fmu
 class TestParams:
     def params_json(self, cli, default_system, *extra):
-        code, out, _ = cli("params", "--json", "--ssp", default_system.ssp, *extra)
+        code, out, _ = cli("params", default_system.ssp, "--json", *extra)
         assert code == 0
         return json.loads(out)
 
@@ -435,18 +472,25 @@ class TestParams:
         assert entry["value"] == value and entry["source"] == source
 
     def test_text_listing(self, cli, default_system):
-        code, out, _ = cli("params", "--ssp", default_system.ssp, "--component", "controller")
+        code, out, _ = cli("params", default_system.ssp, "--component", "controller")
         assert code == 0
         assert "controller (resources/LADRC.fmu):" in out and "plant (" not in out
         line = next(l for l in out.splitlines() if l.split() and l.split()[0] == "omega_c")
         assert line.split()[1:] == ["500.0", "rad/s", "resources/controller.ssv"]
 
     def test_unknown_component_is_a_usage_error(self, cli, default_system):
-        code, _, err = cli("params", "--ssp", default_system.ssp, "--component", "controler")
+        code, _, err = cli("params", default_system.ssp, "--component", "controler")
         assert code == 2 and "did you mean 'controller'" in err
 
+    def test_ssp_option_still_works_with_a_deprecation_note(self, cli, default_system):
+        code, out, err = cli("params", "--ssp", default_system.ssp, "--component", "excitation")
+        assert code == 0 and "excitation (resources/BaseExcitation.fmu):" in out
+        assert "--ssp is deprecated and goes in 0.4; give the system as the first argument" in err
+        code, _, err = cli("params", default_system.ssp, "--ssp", default_system.ssp)
+        assert code == 2 and "the system is given twice" in err
+
     def test_unknown_set_name(self, cli, default_system):
-        code, _, err = cli("params", "--ssp", default_system.ssp, "--set", "plant.geometry.base_joint[7,1]=0")
+        code, _, err = cli("params", default_system.ssp, "--set", "plant.geometry.base_joint[7,1]=0")
         assert code == 6 and "'geometry.base_joint[7,1]'" in err
 
 
