@@ -151,7 +151,7 @@ COMMANDS: List[Callable[[Any], argparse.ArgumentParser]] = []
 
 #: Modules imported by :func:`build_parser`; each defines ``add_parser(subparsers)`` for its own
 #: subcommand(s). This is the hook for subcommands that live with their code elsewhere.
-COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli", "stewart_cosim.export"]
+COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli", "stewart_cosim.export", "stewart_cosim.init_cmd"]
 
 
 def register(add_parser: Callable[[Any], argparse.ArgumentParser]) -> Callable[[Any], argparse.ArgumentParser]:
