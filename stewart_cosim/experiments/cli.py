@@ -38,7 +38,27 @@ def _system(args):
 
     runnable, start_values = open_system(args)
     read_ssd(runnable.path, runnable.ssd_name)
+    if runnable.ssd_name is not None and runnable.path.is_file() and runnable.path.suffix.lower() == ".ssp":
+        runnable = _as_default_structure(runnable, Path(args.build_dir))
     return runnable, start_values
+
+
+def _as_default_structure(runnable, build_dir: Path):
+    """An archive's variant (``--variant`` with an ``.ssp``) repacked as the package's
+    ``SystemStructure.ssd``: the experiments (and their Dask workers) open a package by its path
+    alone, so the variant must be what the path opens."""
+    import dataclasses
+    import tempfile
+    import zipfile
+
+    from cosim.ssp import pack_folder
+
+    name = f"{runnable.path.stem}_{Path(runnable.ssd_name).stem}.ssp"
+    with tempfile.TemporaryDirectory(prefix="variant_") as tmp:
+        with zipfile.ZipFile(runnable.path) as z:
+            z.extractall(tmp)
+        out = pack_folder(Path(tmp), build_dir / name, {}, runnable.ssd_name)
+    return dataclasses.replace(runnable, path=out, ssd_name=None)
 
 
 # --------------------------------------------------------------------------- reproduce
