@@ -12,7 +12,8 @@ Three recorders are provided:
   structured array with a ``time`` field plus one field per variable, like
   :func:`fmpy.simulate_fmu` returns.
 - :class:`CSVRecorder`: streams rows to a CSV file in chunks, every value written
-  with the shortest text that reads back to the same double (``repr``).
+  with the shortest text that reads back to the same double (``repr``'s text,
+  formatted in C: :mod:`cosim.master.csv_text`).
 - :class:`HDF5Recorder`: streams rows to a chunked, resizable compound HDF5
   dataset (needs :mod:`h5py`).
 
@@ -331,6 +332,27 @@ class _StreamingRecorder(_TableObserver):
         if step_index % self.decimation == 0:
             self._push(time, bus)
 
+    def steps_complete(self, step_indices, times, rows) -> None:
+        if self.closed:
+            return
+        if self.durable:  # row by row, each handed to the OS as it comes
+            super().steps_complete(step_indices, times, rows)
+            return
+        pick = slice(None) if self.decimation == 1 else np.flatnonzero(step_indices % self.decimation == 0)
+        t, picked = times[pick], rows[pick]
+        i, m = 0, len(t)
+        while i < m:
+            r = min(m - i, self.chunk_rows - self._n)
+            dst = self._buf[self._n:self._n + r]
+            dst[:, 0] = t[i:i + r]
+            np.take(picked[i:i + r], self._idx, axis=1, out=dst[:, 1:], mode="clip")
+            self._n += r
+            i += r
+            if self._n == self.chunk_rows:
+                self._write(self._buf[:self._n])
+                self.rows_written += self._n
+                self._n = 0
+
     def flush(self) -> None:
         if self.closed or self.layout is None:
             return
@@ -366,9 +388,11 @@ class CSVRecorder(_StreamingRecorder):
     """Stream the results to a CSV file.
 
     The header row is ``time`` followed by the variable names; Real values are
-    written with ``repr`` (the shortest decimal text that reads back to the same
-    double: full precision, no noise digits), Integer and Boolean values as
-    integers. Rows are buffered and written ``chunk_rows`` at a time.
+    written with the shortest decimal text that reads back to the same double
+    (``repr``'s: full precision, no noise digits; formatted in C by
+    :mod:`cosim.master.csv_text`, in Python where no C compiler is found), Integer
+    and Boolean values as integers. Rows are buffered and written ``chunk_rows`` at
+    a time.
 
     Parameters
     ----------
@@ -388,27 +412,29 @@ class CSVRecorder(_StreamingRecorder):
         notes; default False: rows are written ``chunk_rows`` at a time).
     """
 
+    #: ``False``: format in Python (``repr``) even where the C formatter is available (benchmarks, tests)
+    _use_c: Optional[bool] = None
+
     def __init__(self, path, variables=None, decimation=1, chunk_rows=4096, delimiter=",", durable=False):
         super().__init__(path, variables, decimation, chunk_rows, durable)
         self.delimiter = delimiter
-        self._file: Optional[io.TextIOBase] = None
+        self._file: Optional[io.BufferedIOBase] = None
 
     def _open(self) -> None:
+        from cosim.master.csv_text import BlockFormatter
+
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", newline="", encoding="utf-8")
-        csv.writer(self._file, delimiter=self.delimiter, lineterminator="\n").writerow(["time"] + self.names)
+        header = io.StringIO()
+        csv.writer(header, delimiter=self.delimiter, lineterminator="\n").writerow(["time"] + self.names)
+        self._file = open(self.path, "wb")
+        self._file.write(header.getvalue().encode("utf-8"))
         if self.durable:
             self._file.flush()
-        self._int_cols = [j + 1 for j, n in enumerate(self.names) if self.layout.type_of(n) != "Real"]
+        int_cols = [j + 1 for j, n in enumerate(self.names) if self.layout.type_of(n) != "Real"]
+        self._format = BlockFormatter(1 + len(self.names), int_cols, self.delimiter, use_c=self._use_c)
 
     def _write(self, block: np.ndarray) -> None:
-        d = self.delimiter
-        rows = block.tolist()
-        if self._int_cols:
-            for row in rows:
-                for j in self._int_cols:
-                    row[j] = int(row[j])
-        self._file.write("".join(d.join(map(repr, row)) + "\n" for row in rows))
+        self._file.write(self._format(block))
 
     def _flush_file(self) -> None:
         self._file.flush()

@@ -84,6 +84,28 @@ class TestCSV:
         header = path.read_text().splitlines()[0].split(",")
         assert header == ["time", "plant.x", "ctrl.y", "src.y", "src.count", "src.odd"]
 
+    @pytest.mark.parametrize("formatter", [pytest.param(None, id="c"), pytest.param(False, id="repr")])
+    @pytest.mark.parametrize("kernel", [pytest.param(True, id="kernel"), pytest.param(False, id="python-loop")])
+    def test_reads_back_bit_for_bit_equal_to_the_in_memory_result(self, loop_ssp, tmp_path, formatter, kernel):
+        class Recorder(CSVRecorder):
+            _use_c = formatter
+
+        path = tmp_path / "out.csv"
+        # 3 rows a chunk: blocks from the kernel split across chunks, a last chunk part full
+        with Simulation(loop_ssp, step_size=H, start_values=START, kernel=kernel,
+                        recorders=[Recorder(path, chunk_rows=3)]) as sim:
+            sim.advance(40)
+            res = sim.result
+        header = path.read_text().splitlines()[0].split(",")
+        assert header == list(res.dtype.names)
+        data = np.loadtxt(path, delimiter=",", skiprows=1)
+        assert data.shape == (len(res), len(res.dtype.names))
+        for j, name in enumerate(res.dtype.names):
+            if res.dtype[name] == np.float64:
+                np.testing.assert_array_equal(data[:, j].view(np.uint64), res[name].view(np.uint64), err_msg=name)
+            else:
+                np.testing.assert_array_equal(data[:, j], res[name].astype(float), err_msg=name)
+
     def test_flushed_after_each_advance(self, loop_ssp, tmp_path):
         path = tmp_path / "out.csv"
         with Simulation(loop_ssp, step_size=H, start_values=START, recorders=[CSVRecorder(path)]) as sim:
