@@ -143,7 +143,7 @@ COMMANDS: List[Callable[[Any], argparse.ArgumentParser]] = []
 
 #: Modules imported by :func:`build_parser`; each defines ``add_parser(subparsers)`` for its own
 #: subcommand(s). This is the hook for subcommands that live with their code elsewhere.
-COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli"]
+COMMAND_MODULES: List[str] = ["stewart_cosim.experiments.cli", "stewart_cosim.io_cli"]
 
 
 def register(add_parser: Callable[[Any], argparse.ArgumentParser]) -> Callable[[Any], argparse.ArgumentParser]:
@@ -639,29 +639,12 @@ def _report_partial(sim, summary, recorders, args) -> None:
 
 
 def _plot(res: np.ndarray, rec, path: Path, sim) -> None:
-    """One panel per unit, the recorded variables over time (Agg backend: no display needed)."""
-    import matplotlib
+    """The recorded variables over time, one panel per component and unit (:mod:`stewart_cosim.plotting`)."""
+    from stewart_cosim.plotting import plot_signals
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(rec.names)
-    units: Dict[str, List[str]] = {}
-    for n in names:
-        units.setdefault(rec.layout.units[rec.layout.index(n)] or "-", []).append(n)
-    fig, axes = plt.subplots(len(units), 1, sharex=True, figsize=(8, 2.6 * len(units) + 0.6), squeeze=False)
-    for ax, (unit, group) in zip(axes[:, 0], units.items()):
-        for n in group:
-            ax.plot(res["time"], res[n], label=n, lw=1)
-        ax.set_ylabel(f"[{unit}]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=7, loc="upper right", ncol=2 if len(group) > 3 else 1)
-    axes[-1, 0].set_xlabel("time [s]")
-    axes[0, 0].set_title(f"{sim.structure.system.name}: {sim.scheme}, h = {sim.step_size:g} s", fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    units = {n: rec.layout.units[rec.layout.index(n)] or "" for n in rec.names}
+    plot_signals(res, list(rec.names), units, path,
+                 title=f"{sim.structure.system.name}: {sim.scheme}, h = {sim.step_size:g} s")
 
 
 # --------------------------------------------------------------------------- validate
