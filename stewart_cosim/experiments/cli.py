@@ -191,7 +191,7 @@ def _frf(args) -> int:
         ax[1].semilogx(f.w, f.phase_deg, "o-", ms=3)
         ax[0].set_ylabel(f"|{args.output} / {args.input}| [dB]", fontsize=8)
         ax[1].set_ylabel("phase [deg]")
-        ax[1].set_xlabel("w [rad/s]")
+        ax[1].set_xlabel(r"$\omega$ [rad/s]")
         for a in ax:
             a.grid(True, which="both", alpha=0.3)
         fig.tight_layout()

@@ -550,6 +550,28 @@ def _fig9(by_key, loops, w, cont_x5) -> dict:
 
 
 # --------------------------------------------------------------------------- the claims
+def _loop_source(res) -> str:
+    """Where the report's transmissibilities at given frequencies come from: the analytic 2 kHz loop, which
+    the co-simulated points match (the crosscheck's largest difference)."""
+    worst = max(c["max_abs_dB"] for c in res["crosscheck"].values())
+    return f" (the 2 kHz loop, analytic; the co-simulated points agree within {worst:.1e} dB)"
+
+
+def _plateau_text(passive: dict) -> str:
+    """The passive plateau as the report states it, everywhere the same: value, what it is, how it is approached.
+
+    Two numbers describe the passive curve's high end and must not be mistaken for each
+    other: its value at 1000 rad/s, the end of the Fig. 6 grid (the 2 kHz loop), and
+    its limit as the frequency goes to infinity (the continuous model:
+    ``C A B_a + C B_v``, :func:`stewart_cosim.experiments.passive.plateau`), which the
+    curve approaches from above.
+    """
+    t = passive.get("transmissibility_dB", {})
+    near = f"; {t['3000']:.2f} dB at 3000 rad/s" if "3000" in t else ""
+    return (f"levels off at {passive['plateau_dB']:.1f} dB (its limit as ω → ∞ in the continuous model, "
+            f"{passive['plateau']:+.3f} times the base motion{near})")
+
+
 def _claims(res, dense, w_dense) -> List[dict]:
     rows = []
 
@@ -596,17 +618,18 @@ def _claims(res, dense, w_dense) -> List[dict]:
         "above the disturbance-rejection bandwidth the loop's sensitivity exceeds 1 (the waterbed effect): the "
         "controllers with w_o = 500 rad/s amplify there. Not a sampling effect: the continuous-time design gives "
         + ", ".join(f"{n} up to {v['max_dB_vs_passive']:+.1f} dB" for n, v in cont.items()) + " vs passive. "
-        f"The passive curve itself levels off at {res['passive']['plateau_dB']:.1f} dB ({passive_hf:.1f} dB at "
-        "1000 rad/s: the legs' inertia couples base acceleration into the payload), not the low-pass roll-off the "
-        "paper describes")
+        f"The passive curve itself {_plateau_text(res['passive'])}, not the low-pass roll-off the paper describes: "
+        f"at 1000 rad/s, the right end of Fig. 6, it is {passive_hf:.1f} dB{_loop_source(res)}, still on its way there "
+        "(the legs' inertia couples base acceleration into the payload)")
     pf = res["passive"]
     ml = pf["massless_legs"]["transmissibility_dB"]
     row("The passive structure is a low-pass system (attenuates high frequencies)",
-        f"passive transmissibility {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s, {passive_hf:.1f} dB at 1000 rad/s",
+        f"passive transmissibility {float(pd[np.argmin(abs(w_dense - 300))]):.1f} dB at 300 rad/s and "
+        f"{passive_hf:.1f} dB at 1000 rad/s{_loop_source(res)}; its limit as ω → ∞ {pf['plateau_dB']:.1f} dB "
+        "(continuous model)",
         "partly", f"with the leg masses ({pf['leg_mass_kg']['lower']:.3g} kg stators, {pf['leg_mass_kg']['upper']:.3g} kg "
                   f"movers against a {pf['payload_mass_kg']:.3g} kg payload) base acceleration couples through the legs' "
-                  f"inertia: the curve levels off at {pf['plateau_dB']:.1f} dB (its limit at infinite frequency, "
-                  f"{pf['plateau']:+.3f} times the base motion) instead of falling with frequency; the same "
+                  f"inertia: the curve {_plateau_text(pf)} instead of falling with frequency; the same "
                   f"platform with massless legs gives {ml['300']:.1f}, {ml['1000']:.1f} and {ml['3000']:.1f} dB at "
                   f"300, 1000 and 3000 rad/s (20 dB per decade above k/c = {pf['damper_corner_rad_s']:.0f} rad/s, "
                   "where the dampers carry the base motion)")
@@ -686,8 +709,23 @@ def _save(fig, ax, path: Path, which: str = "major"):
     for a in np.atleast_1d(ax):
         a.grid(True, which=which, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")  # "tight": keeps the legends beside the axes
     plt.close(fig)
+
+
+#: the axis label of angular frequency
+OMEGA_LABEL = r"$\omega$ [rad/s]"
+
+
+def _greek(label: str) -> str:
+    r"""A curve label for a figure: w_o, w_c as the Greek letters they stand for (``LADRC $\omega_o$=100``)."""
+    return label.replace("w_o", r"$\omega_o$").replace("w_c", r"$\omega_c$")
+
+
+def _legend_beside(ax, **kwargs):
+    """The legend to the right of the axes, where it covers no data."""
+    kwargs.setdefault("fontsize", 7)
+    return ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, **kwargs)
 
 
 def _open_vs_closed(ax, by_key, fig_name: str, title: str):
@@ -696,7 +734,7 @@ def _open_vs_closed(ax, by_key, fig_name: str, title: str):
         r = by_key[(fig_name, case)]
         ax.plot(r["time"], r[PAYLOAD_X] * 1e3, color=color, lw=0.8, label=f"{case} loop")
     ax.set_ylabel("payload x [mm]")
-    ax.legend()
+    _legend_beside(ax)
     ax.set_title(title)
 
 
@@ -709,20 +747,21 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     colors = {"passive": "tab:blue", "ladrc_100_100": "tab:red", "ladrc_500_100": "tab:orange",
               "ladrc_500_500": "tab:purple", "x0.2": "tab:green", "x5": "tab:brown"}
     # Fig. 6
-    fig, ax = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(10.5, 7), sharex=True)
     for name, c in res["fig6"]["curves"].items():
-        ax[0].semilogx(w_dense, _db(dense[name]), color=colors[name], lw=1.2, label=f"{c['label']} (analytic)")
+        ax[0].semilogx(w_dense, _db(dense[name]), color=colors[name], lw=1.2,
+                       label=f"{_greek(c['label'])} (analytic)")
         ax[0].semilogx(c["w_rad_s"], c["mag_dB"], "o", color=colors[name], ms=4, mfc="none", label="co-simulated")
         ax[1].semilogx(w_dense, np.degrees(np.angle(dense[name])), color=colors[name], lw=1.2)
         ax[1].semilogx(c["w_rad_s"], c["phase_deg"], "o", color=colors[name], ms=4, mfc="none")
     ax[0].set_ylabel("|x_p / x_b| [dB]")
     ax[1].set_ylabel("phase [deg]")
-    ax[1].set_xlabel("w [rad/s]")
+    ax[1].set_xlabel(OMEGA_LABEL)
     ax[0].set_title("Fig. 6: base x -> payload x (lines: analytic discrete loop; circles: co-simulation)", fontsize=10)
-    ax[0].legend(fontsize=7, ncol=2)
+    _legend_beside(ax[0])
     _save(fig, ax, out / "fig6.png", which="both")
     # Fig. 7
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6))
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6))
     _open_vs_closed(ax[0], by_key, "fig7", "Fig. 7: base x sine 0.1 mm at 60.6 rad/s")
     ax[0].set_xlabel("t [s]")
     r = by_key[("fig7", "closed")]
@@ -731,7 +770,7 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax[1].set_xlabel("t [s]")
     _save(fig, ax, out / "fig7.png")
     # Fig. 8
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8))
+    fig, ax = plt.subplots(3, 1, figsize=(9.5, 8))
     _open_vs_closed(ax[0], by_key, "fig8", "Fig. 8: base x pulse 1 mm, 1 ms at t = 0.1 s (ideal edges)")
     r = by_key[("fig8", "closed")]
     sel = r["time"] <= 0.4
@@ -739,27 +778,28 @@ def _figures(out: Path, res, dense, w_dense, by_key):
     ax[1].set_ylabel("closed loop payload x [mm]")
     for n, col in zip(FORCES, plt.cm.viridis(np.linspace(0, 1, 6))):
         ax[2].plot(r["time"][sel], r[n][sel], color=col, lw=0.8, label=n.split(".")[-1])
-    ax[2].axhline(U_MAX, color="k", ls=":", lw=0.8)
+    ax[2].axhline(U_MAX, color="k", ls=":", lw=0.8, label=f"$\\pm${U_MAX:g} N: the force limit u_max")
     ax[2].axhline(-U_MAX, color="k", ls=":", lw=0.8)
     ax[2].set_ylabel("leg force [N]")
     ax[2].set_xlabel("t [s]")
-    ax[2].legend(fontsize=7, ncol=3)
+    _legend_beside(ax[2])
     _save(fig, ax, out / "fig8.png")
     # Fig. 9
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(10.5, 4.5))
     ax.semilogx(w_dense, _db(dense["x1"]), color="tab:purple", lw=1.2, label="model exact (analytic)")
     for name in ("x0.2", "x5"):
         e = res["fig9"][name]
         if e["stable"]:
             ax.semilogx(w_dense, _db(dense[name]), color=colors[name], lw=1.2, label=f"{e['label']} (analytic)")
             ax.semilogx(e["w_rad_s"], e["mag_dB"], "o", color=colors[name], ms=4, mfc="none", label="co-simulated")
-        else:
-            ax.text(0.02, 0.05, f"{e['label']}: closed loop UNSTABLE (spectral radius {e['spectral_radius']:.3f}): "
-                    "no frequency response", transform=ax.transAxes, color=colors[name], fontsize=9)
-    ax.set_xlabel("w [rad/s]")
+        else:  # no curve: said in the legend, beside the axes, where it covers none of the others
+            ax.plot([], [], ls="none", marker="x", color=colors[name],
+                    label=f"{e['label']}: closed loop UNSTABLE\n(spectral radius {e['spectral_radius']:.3f}): "
+                          "no frequency response")
+    ax.set_xlabel(OMEGA_LABEL)
     ax.set_ylabel("|x_p / x_b| [dB]")
-    ax.set_title("Fig. 9: LADRC 500/500 with model error in B (plant unchanged)")
-    ax.legend(fontsize=8)
+    ax.set_title(r"Fig. 9: LADRC $\omega_o = \omega_c$ = 500 with model error in B (plant unchanged)", fontsize=10)
+    _legend_beside(ax, fontsize=8)
     _save(fig, ax, out / "fig9.png", which="both")
 
 
@@ -855,7 +895,7 @@ def _report(res) -> str:
     L.append("")
     L.append("## Fig. 6: transmissibility, base x to payload x\n")
     L.append("![Fig. 6](fig6.png)\n")
-    L.append("| w [rad/s] | " + " | ".join(res["fig6"]["curves"]) + " |")
+    L.append("| ω [rad/s] | " + " | ".join(res["fig6"]["curves"]) + " |")
     L.append("|---|" + "---|" * len(res["fig6"]["curves"]))
     curves = list(res["fig6"]["curves"].values())
     w = curves[0]["w_rad_s"]
@@ -911,15 +951,14 @@ def _report(res) -> str:
     extreme = [abs(d[loop]["during_pulse_extreme_m"]) for d in f8["edges"].values() if d["edge_s"] > 0
                for loop in ("open", "closed")]
     if during:
-        L.append(f"\nWith resolved edges the legs' inertia (the coupling that levels the passive transmissibility "
-                 f"off at {res['passive']['plateau_dB']:.1f} dB, {res['passive']['plateau']:+.3f} times the base "
-                 f"motion) moves the payload by {_span(during, 1.0, '+.3f')} times the base's peak "
+        L.append(f"\nWith resolved edges the legs' inertia, the coupling by which the passive transmissibility "
+                 f"{_plateau_text(res['passive'])}, moves the payload by {_span(during, 1.0, '+.3f')} times the base's peak "
                  f"displacement while the pulse lasts, open and closed loop alike: a {_span(extreme, 1e3, '.2f')} mm "
                  "excursion within the millisecond of the pulse, which no controller "
                  "limited to 50 N per leg can prevent. What differs between open and closed loop is the ringing "
                  "afterwards (columns 'after 0.105 s').\n")
     f9 = res["fig9"]
-    L.append("## Fig. 9: model error in B (w_o = w_c = 500)\n")
+    L.append("## Fig. 9: model error in B (ω_o = ω_c = 500 rad/s)\n")
     L.append("![Fig. 9](fig9.png)\n")
     L.append("| case | stable | spectral radius of the discrete loop | note |")
     L.append("|---|---|---|---|")

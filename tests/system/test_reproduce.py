@@ -1,18 +1,31 @@
 """`stewart-cosim reproduce` end to end, at a coarse resolution: files, keys, and the physics it reports."""
 import json
+import re
 
 import pytest
 
+import stewart_cosim.experiments.reproduce as R
 from stewart_cosim.cli import main
 
 pytestmark = pytest.mark.fmu
+
+#: the figures of the module's reproduction, {"fig6": (figure, axes), ...}, kept as they were saved
+FIGURES = {}
 
 
 @pytest.fixture(scope="module")
 def reproduced(default_ssp, tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
-    code = main(["reproduce", str(default_ssp), "--out", str(out), "--points", "4", "--serial", "--no-nonlinear-check",
-                 "--no-progress"])
+    save = R._save
+
+    def keep(fig, ax, path, which="major"):
+        FIGURES[path.stem] = (fig, ax)
+        save(fig, ax, path, which)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(R, "_save", keep)
+        code = main(["reproduce", str(default_ssp), "--out", str(out), "--points", "4", "--serial",
+                     "--no-nonlinear-check", "--no-progress"])
     assert code == 0
     return out, json.loads((out / "results.json").read_text())
 
@@ -72,6 +85,75 @@ def test_the_headline_numbers_as_the_readme_states_them(reproduced):
     assert len(smooth) == 2
     assert {f"{abs(d[loop]['during_pulse_extreme_m']) * 1e3:.2f}" for d in smooth for loop in ("open", "closed")} \
         == {"0.29"}
+
+
+def test_the_report_states_the_passive_plateau_and_the_value_at_1000_rad_s_apart(reproduced):
+    """Two numbers describe the passive curve's high end: its value at 1000 rad/s (the end of Fig. 6's grid, the
+    2 kHz loop) and its limit as the frequency goes to infinity (the continuous model); they differ by 0.2 dB,
+    so the report names each wherever it gives it, and gives each the same value everywhere."""
+    out, r = reproduced
+    report = (out / "report.md").read_text(encoding="utf-8")
+    p = r["passive"]
+    assert r["analytic_dense"]["w_rad_s"][-1] == 1000.0
+    at_1000 = r["analytic_dense"]["passive"]["mag_dB"][-1]
+    plateaus = re.findall(r"levels off at (-?\d+\.\d) dB( \(its limit as ω → ∞ in the continuous model)?", report)
+    assert len(plateaus) >= 3  # two claims and the Fig. 8 text
+    assert all(v == f"{p['plateau_dB']:.1f}" and named for v, named in plateaus)
+    # every value at 1000 rad/s says where it comes from, and it is one value
+    values = re.findall(r"(-?\d+\.\d) dB at 1000 rad/s( \(the 2 kHz loop, analytic)?", report)
+    values += re.findall(r"at 1000 rad/s, the right end of Fig. 6, it is (-?\d+\.\d) dB( \(the 2 kHz loop, analytic)?",
+                         report)
+    passive_rows = [v for v in values if v[0] != f"{p['massless_legs']['transmissibility_dB']['1000']:.1f}"]
+    assert len(passive_rows) >= 2 and all(named for _, named in passive_rows)
+    assert {v for v, _ in passive_rows} == {f"{at_1000:.1f}"}
+    assert passive_rows[0][0] != f"{p['plateau_dB']:.1f}"  # the reason both are named: they differ
+
+
+def _legends(ax_or_axes):
+    import numpy as np
+
+    return [a for a in np.atleast_1d(ax_or_axes) if a.get_legend() is not None]
+
+
+@pytest.mark.parametrize("name", ["fig6", "fig9"])
+def test_frequency_axes_are_omega_in_rad_s(reproduced, name):
+    import numpy as np
+
+    fig, ax = FIGURES[name]
+    assert np.atleast_1d(ax)[-1].get_xlabel() == r"$\omega$ [rad/s]"
+    for a in np.atleast_1d(ax):
+        texts = [a.get_xlabel(), a.get_ylabel()] + ([t.get_text() for t in a.get_legend().get_texts()]
+                                                    if a.get_legend() else [])
+        assert not any(re.search(r"\bw(_[oc])?\b", t) for t in texts), texts
+
+
+@pytest.mark.parametrize("name", ["fig6", "fig7", "fig8", "fig9"])
+def test_legends_lie_beside_the_axes_not_over_the_data(reproduced, name):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig, ax = FIGURES[name]
+    canvas = FigureCanvasAgg(fig)  # the saved figure was closed: a canvas of its own to measure it
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    axes = _legends(ax)
+    assert axes
+    for a in axes:
+        assert a.get_legend().get_window_extent(renderer).x0 >= a.get_window_extent(renderer).x1
+
+
+def test_fig8_labels_the_force_limit(reproduced):
+    _, ax = FIGURES["fig8"]
+    labels = [t.get_text() for t in ax[2].get_legend().get_texts()]
+    assert any("50 N" in t and "limit" in t for t in labels), labels
+
+
+def test_fig9_says_unstable_in_its_legend_not_over_the_curve(reproduced):
+    _, r = reproduced
+    assert r["fig9"]["x5"]["stable"] is False  # the default tuning's x5 is outside the boundary
+    _, ax = FIGURES["fig9"]
+    assert not ax.texts  # no note drawn inside the axes
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("UNSTABLE" in t and "x5" in t for t in labels), labels
 
 
 @pytest.fixture(scope="module")
