@@ -198,7 +198,7 @@ def test_wheel_is_pure_python_and_carries_the_tree(dists):
                      "stewart_cosim/_tree/fmus/INTERFACE.md", "stewart_cosim/_tree/ssp/SystemStructure.ssd",
                      "stewart_cosim/_tree/tests/data/reference/sine.csv", "stewart_model/data/calibrated.json",
                      "cosim/master/kernel/__init__.py", "cosim/master/kernel/stepping_kernel.c",
-                     "cosim/fmi/proxy_src/proxy_shim.c", "cosim/fmi/proxy_src/proxy_server.c",
+                     "cosim/master/kernel/csv_text.c", "cosim/fmi/proxy_src/proxy_shim.c", "cosim/fmi/proxy_src/proxy_server.c",
                      "cosim/fmi/proxy_src/proxy_protocol.h", "cosim/ssp/__init__.py"):
         assert required in names
     assert not [n for n in names if n.startswith("cosim/_tree/")]  # the tree is the application's
@@ -213,7 +213,8 @@ def test_sdist_carries_the_tree_and_no_other_tests(dists):
     with tarfile.open(dists.sdist) as tar:
         names = {m.name[len(top):] for m in tar.getmembers() if m.isfile() and m.name.startswith(top)}
     assert {"pyproject.toml", "setup.py", "MANIFEST.in", "README.md", "stewart_cosim/tree.py",
-            "cosim/master/kernel/stepping_kernel.c", "cosim/fmi/proxy_src/proxy_shim.c"} <= names
+            "cosim/master/kernel/stepping_kernel.c", "cosim/master/kernel/csv_text.c",
+            "cosim/fmi/proxy_src/proxy_shim.c"} <= names
     assert set(_tree_files(dists.source)) <= names
     assert not [n for n in names if n.startswith("tests/") and not n.startswith("tests/data/reference")]
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
