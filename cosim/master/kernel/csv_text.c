@@ -3,8 +3,11 @@
  * CSVRecorder).
  *
  * Method. For a finite nonzero x with 10^E <= |x| < 10^(E+1), y = |x| 10^(16-E) lies in
- * [1e16, 1e17) and is computed in long double (64-bit significand: relative error below
- * 2e-19, about 0.02 of the double's ulp u = ulp(x) 10^(16-E) >= 1.11 in these units).
+ * [1e16, 1e17) and is computed as x's significand times the 64-bit significand of the
+ * long double 10^(16-E), exact in 128-bit integers (long double arithmetic where the
+ * compiler has no 128-bit integers); its relative error, that of the long double power,
+ * is below 2e-19, about 0.02 of the double's ulp u = ulp(x) 10^(16-E) >= 1.11 in these
+ * units.
  * The text with k significant digits is q 10^(17-k) with q = round(y / 10^(17-k)); it
  * is accepted when |q 10^(17-k) - y| < 0.45 u (0.45 u/2 below a power of two, where
  * the gap below x is half the gap above), so its true distance from x is below 0.5 ulp
@@ -40,6 +43,14 @@
 #define P10_MAX 360
 static long double p10[P10_MAX - P10_MIN + 1]; /* 10^n, filled by ct_init() */
 
+#if defined(__SIZEOF_INT128__) && LDBL_MANT_DIG == 64
+#define CT_INT128 1
+static uint64_t p10m[P10_MAX - P10_MIN + 1]; /* 10^n = p10m 2^p10e, p10m with its top bit set */
+static int p10e[P10_MAX - P10_MIN + 1];
+#else
+#define CT_INT128 0
+#endif
+
 static void init_p10(void)
 {
     for (int n = P10_MIN; n <= P10_MAX; n++) {
@@ -50,7 +61,22 @@ static void init_p10(void)
             v = powl(10.0L, (long double)n);
         }
         p10[n - P10_MIN] = v;
+#if CT_INT128
+        int ex;
+        long double fr = frexpl(v, &ex); /* v = fr 2^ex, 1/2 <= fr < 1: 64 significant bits */
+        p10m[n - P10_MIN] = (uint64_t)ldexpl(fr, 64);
+        p10e[n - P10_MIN] = ex - 64;
+#endif
     }
+}
+
+/* v 2^k for a normal result (k within the double's exponent range) */
+static double pow2(double v, int k)
+{
+    uint64_t b = (uint64_t)(k + 1023) << 52;
+    double p;
+    memcpy(&p, &b, sizeof p);
+    return v * p;
 }
 
 static char *put_uint(char *s, uint64_t v)
@@ -165,38 +191,48 @@ static char *put_double(char *s, double x)
     uint64_t ub = ue >= -1022 ? (uint64_t)(ue + 1023) << 52 : 1ULL << (ue + 1074); /* 2^ue */
     double ulp;
     memcpy(&ulp, &ub, sizeof ulp);
-    /* E = floor(log10 x), estimated from the binary exponent and corrected */
+    /* E = floor(log10 x), estimated from the binary exponent (never above it) and corrected */
     int E = floor_log10_pow2(e2 - 1);
-    long double lx = (long double)x;
-    while (E + 1 <= P10_MAX && lx >= p10[E + 1 - P10_MIN]) E++;
-    while (E - 1 >= P10_MIN && lx < p10[E - P10_MIN]) E--;
-    long double scale = p10[16 - E - P10_MIN];
-    long double y = lx * scale; /* in [1e16, 1e17) */
     uint64_t N;
-    double f; /* y = N + f, 0 <= f < 1 */
+    double f; /* y = N + f, 0 <= f <= 1 */
+    double u_above;
+#if CT_INT128
+    /* y in integers: the significand normalised to 64 bits times the 64-bit significand of
+     * 10^(16-E) (p10m, p10e: those of the long double table), exact in 128 bits */
     {
-        /* y + 2^63 lies in [2^63, 2^64), where the 64-bit significand is the integer itself:
-         * rounded to the nearest whole number, read from the bits (no change of the x87
-         * rounding mode, which a conversion to an integer type costs) */
-        long double r = y + 0x1p63L;
-        long double w = r - 0x1p63L;
-#if LDBL_MANT_DIG == 64
-        uint64_t sig;
-        memcpy(&sig, &r, sizeof sig); /* x87 extended: the significand in the low 8 bytes */
-        N = sig - (1ULL << 63);
-#else
-        N = (uint64_t)(int64_t)w;
-#endif
-        f = (double)(y - w);
-        if (f < 0) {
-            N -= 1;
-            f += 1.0;
+        uint64_t m = be ? (frac | (1ULL << 52)) : frac;
+        int q = be ? be - 1075 : -1074; /* x = m 2^q */
+        int lz = __builtin_clzll(m);
+        m <<= lz;
+        q -= lz;
+        for (int pass = 0;; pass++) {
+            int i = 16 - E - P10_MIN;
+            unsigned __int128 prod = (unsigned __int128)m * p10m[i];
+            int sh = -(q + p10e[i]); /* y = prod 2^-sh, 66 <= sh <= 75 */
+            N = (uint64_t)(prod >> sh);
+            if (N >= 100000000000000000ULL && pass == 0) { /* E was one low */
+                E++;
+                continue;
+            }
+            f = (double)(uint64_t)(prod >> (sh - 64)) * 0x1p-64;
+            u_above = pow2((double)p10m[i], ue + p10e[i]);
+            break;
         }
     }
-    double u_above = (double)((long double)ulp * scale);
+#else
+    {
+        long double lx = (long double)x;
+        while (E + 1 <= P10_MAX && lx >= p10[E + 1 - P10_MIN]) E++;
+        long double scale = p10[16 - E - P10_MIN];
+        long double y = lx * scale; /* in [1e16, 1e17) */
+        N = (uint64_t)(int64_t)y;
+        f = (double)(y - (long double)(int64_t)N);
+        u_above = (double)((long double)ulp * scale);
+    }
+#endif
     if (N >= 100000000000000000ULL) { /* y rounded up to 1e17 */
+        f = ((double)(N % 10) + f) / 10;
         N /= 10;
-        f /= 10;
         u_above /= 10;
         E += 1;
     }
