@@ -11,11 +11,11 @@ driving our FMUs from your own tools, or your FMUs from this loop.
     plant      --payload.pose[1..6]-->                              controller
     controller --leg.force[1..6]-->                                 plant
 
-Run it on the FMUs ``stewart-cosim build`` puts into ``build/fmus``::
+Run it on the FMUs ``stewart-cosim build`` puts into ``stewart-build/fmus``::
 
-    python examples/fmpy_master.py                          # the three in build/fmus, 1 s
-    python examples/fmpy_master.py build/fmus/{StewartPlatform,LADRC,BaseExcitation}.fmu --stop-time 2 \\
-        --csv build/results/fmpy.csv
+    python examples/fmpy_master.py                          # the three in stewart-build/fmus, 1 s
+    python examples/fmpy_master.py stewart-build/fmus/{StewartPlatform,LADRC,BaseExcitation}.fmu --stop-time 2 \\
+        --csv stewart-build/results/fmpy.csv
     python examples/fmpy_master.py --set controller.active=false      # the passive platform
 
 The result is the same, bit for bit, as ``cosim.simulate_ssp`` on the default
@@ -51,7 +51,7 @@ PARAMETER_FILES = {
 }
 DEFAULT_SSV_DIR = HERE.parent / "ssp" / "resources"
 #: where ``stewart-cosim build`` writes the FMUs (relative to the working directory), each as MODELIDENTIFIER.fmu
-DEFAULT_FMU_DIR = Path("build") / "fmus"
+DEFAULT_FMU_DIR = Path("stewart-build") / "fmus"
 
 SIGNALS = ("pose", "velocity", "acceleration", "jerk", "snap")
 
@@ -111,7 +111,7 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
     ----------
     fmus : sequence of path, optional
         The three FMUs, in any order (they are told apart by their model
-        identifier). Default: ``build/fmus/StewartPlatform.fmu``, ``LADRC.fmu`` and
+        identifier). Default: ``stewart-build/fmus/StewartPlatform.fmu``, ``LADRC.fmu`` and
         ``BaseExcitation.fmu`` (the folder also holds the native variants, which
         this master is not written for).
     ssv_dir : path or None, optional
@@ -135,7 +135,7 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
         one row per communication point from 0 to ``stop_time``.
     """
     if fmus is None:
-        # Why not build/fmus/*.fmu: `stewart-cosim build` writes the native variants there too
+        # Why not stewart-build/fmus/*.fmu: `stewart-cosim build` writes the native variants there too
         # (StewartPlatformNative.fmu, LADRCVendor.fmu, ...); this master is written for these three
         fmus = [Path(DEFAULT_FMU_DIR, f"{ident}.fmu") for ident in COMPONENTS.values()]
 
@@ -145,7 +145,7 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
     md, unzipdir = {}, {}
     for path in fmus:
         if not Path(path).is_file():
-            raise FileNotFoundError(f"{path}: no such FMU; `stewart-cosim build` writes the three to build/fmus")
+            raise FileNotFoundError(f"{path}: no such FMU; `stewart-cosim build` writes the three to stewart-build/fmus")
         d = read_model_description(str(path))
         name = next((c for c, ident in COMPONENTS.items() if ident == d.coSimulation.modelIdentifier), None)
         if name is None:
@@ -156,7 +156,7 @@ def main(fmus=None, ssv_dir=DEFAULT_SSV_DIR, stop_time=1.0, step_size=5e-4, star
     missing = sorted(set(COMPONENTS) - set(md))
     if missing:
         raise ValueError(f"no FMU given for {missing}; pass the three FMUs (stewart-cosim build writes them "
-                         "to build/fmus)")
+                         "to stewart-build/fmus)")
     variables = {c: {v.name: v for v in md[c].modelVariables} for c in COMPONENTS}
 
     # 2. Resolve names to value references once, before the loop (FMPy's
@@ -297,7 +297,7 @@ def cli(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("fmus", nargs="*", help="the three FMUs (default: StewartPlatform.fmu, LADRC.fmu and "
-                                            "BaseExcitation.fmu in build/fmus)")
+                                            "BaseExcitation.fmu in stewart-build/fmus)")
     ap.add_argument("--ssv-dir", default=str(DEFAULT_SSV_DIR),
                     help="folder of the .ssv parameter files (default: %(default)s)")
     ap.add_argument("--no-ssv", action="store_true", help="use the FMUs' start values only")
@@ -305,7 +305,7 @@ def cli(argv=None):
     ap.add_argument("--step", type=float, default=5e-4, help="communication step [s] (default: %(default)s)")
     ap.add_argument("--set", action="append", default=[], metavar="COMPONENT.VARIABLE=VALUE",
                     help="set a parameter explicitly (repeatable)")
-    ap.add_argument("--csv", default="build/results/fmpy_master.csv", help="output CSV (default: %(default)s)")
+    ap.add_argument("--csv", default="stewart-build/results/fmpy_master.csv", help="output CSV (default: %(default)s)")
     args = ap.parse_args(argv)
     start_values = dict(item.split("=", 1) for item in args.set)
     try:

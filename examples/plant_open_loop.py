@@ -7,7 +7,7 @@ transmissibility peak there, at 24.6 dB: the paper's Fig. 6). The payload's
 steady amplitude, fitted from the simulated response, is compared with the
 transmissibility of the plant's linearised model at the same frequency.
 
-    python examples/plant_open_loop.py                     # build/fmus/StewartPlatform.fmu
+    python examples/plant_open_loop.py                     # stewart-build/fmus/StewartPlatform.fmu
     python examples/plant_open_loop.py path/to/StewartPlatform.fmu --stop-time 8
 
 What the table holds, and why: the plant integrates the base motion over each
@@ -87,13 +87,13 @@ def analytic_transmissibility(omega: float = OMEGA) -> float:
     return float(np.abs(base_frequency_response(lin, [omega], 0)[0, 0]))
 
 
-def main(fmu: str | Path = "build/fmus/StewartPlatform.fmu", stop_time: float = 6.0, window: float = 1.0) -> dict:
+def main(fmu: str | Path = "stewart-build/fmus/StewartPlatform.fmu", stop_time: float = 6.0, window: float = 1.0) -> dict:
     """Simulate the plant open loop and compare its steady amplitude with the analytic one.
 
     Parameters
     ----------
     fmu : path
-        The plant FMU (``stewart-cosim build`` writes it to ``build/fmus``).
+        The plant FMU (``stewart-cosim build`` writes it to ``stewart-build/fmus``).
     stop_time : float
         End time [s]. The response starts from rest; its transient decays with the
         first mode's damping (time constant about 0.6 s), so the default 6 s leaves
@@ -121,7 +121,7 @@ def main(fmu: str | Path = "build/fmus/StewartPlatform.fmu", stop_time: float = 
 
 def cli(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("fmu", nargs="?", default="build/fmus/StewartPlatform.fmu",
+    ap.add_argument("fmu", nargs="?", default="stewart-build/fmus/StewartPlatform.fmu",
                     help="the plant FMU (default: %(default)s)")
     ap.add_argument("--stop-time", type=float, default=6.0, help="end time [s] (default: %(default)s)")
     args = ap.parse_args(argv)

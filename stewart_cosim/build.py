@@ -14,7 +14,7 @@ FMU then runs in any FMI host, Python or not (``fmus/README.md``). Without a C
 compiler the build warns and keeps pythonfmu's binary, which runs in Python hosts
 only. :func:`check_fmu` verifies the result with ``fmpy.validation``.
 
-Built files go to ``build/`` (or a folder of the caller's choice), never into the
+Built files go to ``stewart-build/`` (or a folder of the caller's choice), never into the
 source tree. A build is skipped when the sources' fingerprint is unchanged.
 
 The pythonfmu builder runs in a child interpreter: an FMU loaded in this process
@@ -144,7 +144,7 @@ def fingerprint(src: FMUSource, binary: str = "pyfmu") -> str:
     return h.hexdigest()
 
 
-def build_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False, binary: str = "pyfmu") -> Path:
+def build_fmu(name: str, out_dir: Path | str = "stewart-build/fmus", force: bool = False, binary: str = "pyfmu") -> Path:
     """Build one FMU into ``out_dir`` and return its path.
 
     Parameters
@@ -217,7 +217,7 @@ FmuBuilder.build_FMU(job["script"], dest=job["dest"], project_files=job["files"]
 """
 
 
-def build_all(out_dir: Path | str = "build", force: bool = False, names: Sequence[str] | None = None,
+def build_all(out_dir: Path | str = "stewart-build", force: bool = False, names: Sequence[str] | None = None,
               binary: str = "pyfmu") -> Dict[str, Path]:
     """Build every FMU (or ``names``) into ``out_dir/fmus``; return ``{name: path}``."""
     out = Path(out_dir) / "fmus"
@@ -361,7 +361,6 @@ def attach_pyfmu(fmu: Path | str, cache_dir: Path | str | None = None, python: s
 
     fmu = Path(fmu)
     with zipfile.ZipFile(fmu) as z:
-        names = z.namelist()
         md = z.read("modelDescription.xml")
         module = z.read("resources/slavemodule.txt").decode().strip()
     root = etree.fromstring(md)

@@ -125,11 +125,11 @@ exit codes:
 
 WORKFLOW = """\
 typical workflow:
-  stewart-cosim build                         # FMUs -> build/fmus, system -> build/StewartIsolation.ssp
-  stewart-cosim validate build/StewartIsolation.ssp
+  stewart-cosim build                         # FMUs -> stewart-build/fmus, system -> stewart-build/StewartIsolation.ssp
+  stewart-cosim validate stewart-build/StewartIsolation.ssp
   stewart-cosim params                        # every parameter, its unit and where it comes from
-  stewart-cosim run build/StewartIsolation.ssp --stop-time 1 --plot build/results/run.png
-  stewart-cosim run --parameter-set passive --stop-time 1 --csv build/results/passive.csv
+  stewart-cosim run stewart-build/StewartIsolation.ssp --stop-time 1 --plot stewart-build/results/run.png
+  stewart-cosim run --parameter-set passive --stop-time 1 --csv stewart-build/results/passive.csv
   stewart-cosim frf --in excitation.base.pose[1] --out plant.payload.pose[1] -p passive
   stewart-cosim reproduce --out results       # the paper's Figs. 6-9, report.md + results.json
   stewart-cosim regress                       # standard scenarios against stored references
@@ -305,7 +305,7 @@ def _add_build(sub) -> argparse.ArgumentParser:
             a C compiler they are skipped with a message.
 
             example:
-              stewart-cosim build                 # build/fmus/*.fmu, build/StewartIsolation.ssp
+              stewart-cosim build                 # stewart-build/fmus/*.fmu, stewart-build/StewartIsolation.ssp
               stewart-cosim build --out /tmp/sc --force"""),
         epilog=EXIT_CODE_HELP)
     p.add_argument("--out", default=str(DEFAULT_BUILD), metavar="OUT", help="output folder (default: %(default)s)")
@@ -413,11 +413,11 @@ def _add_run(sub) -> argparse.ArgumentParser:
 
             examples:
               stewart-cosim run                                   # default system, its stop time (2 s)
-              stewart-cosim run build/{PACKAGE_NAME} --stop-time 1
-              stewart-cosim run --parameter-set passive --stop-time 1 --plot build/results/passive.png
+              stewart-cosim run stewart-build/{PACKAGE_NAME} --stop-time 1
+              stewart-cosim run --parameter-set passive --stop-time 1 --plot stewart-build/results/passive.png
               stewart-cosim run --set controller.omega_c=100 --output 'plant.payload.pose[1]' \\
-                  --output 'controller.leg.force[1]' --csv build/results/wc100.csv
-              stewart-cosim run ssp/ --scheme jacobi --stop-time 0.5 --hdf5 build/results/jacobi.h5"""),
+                  --output 'controller.leg.force[1]' --csv stewart-build/results/wc100.csv
+              stewart-cosim run ssp/ --scheme jacobi --stop-time 0.5 --hdf5 stewart-build/results/jacobi.h5"""),
         epilog=EXIT_CODE_HELP)
     add_system_arguments(p)
     p.add_argument("--stop-time", "-t", type=_positive_float, metavar="T",
@@ -719,8 +719,8 @@ def _add_validate(sub) -> argparse.ArgumentParser:
             Exit status 1 if any problem was found, 0 if everything is clean.
 
             examples:
-              stewart-cosim validate build/StewartIsolation.ssp
-              stewart-cosim validate ssp/ build/fmus/*.fmu
+              stewart-cosim validate stewart-build/StewartIsolation.ssp
+              stewart-cosim validate ssp/ stewart-build/fmus/*.fmu
               stewart-cosim validate my_variant.ssd --strict"""),
         epilog=EXIT_CODE_HELP)
     p.add_argument("paths", nargs="+", metavar="SSP|FMU", help=".ssp, SSP folder, .ssd or .fmu files")
@@ -786,8 +786,8 @@ def _add_params(sub) -> argparse.ArgumentParser:
             examples:
               stewart-cosim params
               stewart-cosim params --component controller --parameter-set ladrc_100_100
-              stewart-cosim params --json > build/params.json
-              stewart-cosim params build/StewartIsolation.ssp --set excitation.amplitude=1e-3"""),
+              stewart-cosim params --json > stewart-build/params.json
+              stewart-cosim params stewart-build/StewartIsolation.ssp --set excitation.amplitude=1e-3"""),
         epilog=EXIT_CODE_HELP)
     add_system_arguments(p)
     p.add_argument("--ssp", dest="ssp_option", metavar="SSP",
@@ -865,7 +865,7 @@ def _add_target_env(sub) -> argparse.ArgumentParser:
             and pyenv builds with --enable-shared, Debian's libpython3.X package).
 
             examples:
-              stewart-cosim target-env /opt/stewart-python --fmu build/fmus/*.fmu
+              stewart-cosim target-env /opt/stewart-python --fmu stewart-build/fmus/*.fmu
               stewart-cosim target-env ~/fmu-python --python /usr/bin/python3.11"""),
         epilog=EXIT_CODE_HELP)
     p.add_argument("dir", metavar="DIR", help="folder of the virtual environment (created if missing)")

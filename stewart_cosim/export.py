@@ -79,8 +79,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             platform); a Python FMU, an FMI 3.0 or a model-exchange component is refused, named.
 
             examples:
-              stewart-cosim export ssp/native.ssd --fmu build/StewartLoop.fmu
-              stewart-cosim export ssp/ --variant native -p ladrc_500_500 --fmu build/loop_500.fmu --check"""),
+              stewart-cosim export ssp/native.ssd --fmu stewart-build/StewartLoop.fmu
+              stewart-cosim export ssp/ --variant native -p ladrc_500_500 --fmu stewart-build/loop_500.fmu --check"""),
         epilog=EXIT_CODE_HELP)
     add_system_arguments(p)
     p.add_argument("--fmu", required=True, type=Path, metavar="OUT.fmu", help="the FMU to write")

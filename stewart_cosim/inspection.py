@@ -274,7 +274,7 @@ def parameter_table(ssp: Union[str, os.PathLike], parameter_set=None,
 
     Examples
     --------
-    >>> t = parameter_table("build/StewartIsolation.ssp")             # doctest: +SKIP
+    >>> t = parameter_table("stewart-build/StewartIsolation.ssp")             # doctest: +SKIP
     >>> t["components"]["plant"]["geometry.base_joint[1,1]"]["unit"]   # doctest: +SKIP
     'm'
     """

@@ -55,7 +55,7 @@ def interface_table(ssp, parameter_set=None, start_values=None, ssd_name: Option
 
     Examples
     --------
-    >>> t = interface_table("build/StewartIsolation.ssp")                  # doctest: +SKIP
+    >>> t = interface_table("stewart-build/StewartIsolation.ssp")                  # doctest: +SKIP
     >>> t["components"]["plant"]["inputs"]["leg.force[1]"]["connected_to"]  # doctest: +SKIP
     'controller.leg.force[1]'
     """
@@ -113,8 +113,8 @@ def add_io(sub) -> argparse.ArgumentParser:
 
             examples:
               stewart-cosim io
-              stewart-cosim io build/StewartIsolation.ssp --component plant
-              stewart-cosim io --json > build/io.json"""),
+              stewart-cosim io stewart-build/StewartIsolation.ssp --component plant
+              stewart-cosim io --json > stewart-build/io.json"""),
         epilog=EXIT_CODE_HELP)
     add_system_arguments(p)
     p.add_argument("--json", action="store_true",
@@ -258,9 +258,9 @@ def add_plot(sub) -> argparse.ArgumentParser:
             is built. Without --signals: every column, at most --max-panels panels.
 
             examples:
-              stewart-cosim plot build/results/run.csv
-              stewart-cosim plot build/results/run.csv --signals 'plant.payload.pose[*]' --output pose.png
-              stewart-cosim plot build/results/jacobi.h5 --signals 'controller.leg.force*'"""),
+              stewart-cosim plot stewart-build/results/run.csv
+              stewart-cosim plot stewart-build/results/run.csv --signals 'plant.payload.pose[*]' --output pose.png
+              stewart-cosim plot stewart-build/results/jacobi.h5 --signals 'controller.leg.force*'"""),
         epilog=EXIT_CODE_HELP)
     p.add_argument("file", metavar="FILE", help="a CSV or HDF5 file written by `stewart-cosim run`")
     p.add_argument("--output", "-o", metavar="PNG",
@@ -308,7 +308,7 @@ def _units_from_system(args, names: Sequence[str]) -> Dict[str, str]:
     from stewart_cosim.system import PACKAGE_NAME
 
     if args.ssp is None and not (Path(args.build_dir) / PACKAGE_NAME).exists():
-        print(f"note: no units (a CSV has none; --ssp SYSTEM takes them from the system)", file=sys.stderr)
+        print("note: no units (a CSV has none; --ssp SYSTEM takes them from the system)", file=sys.stderr)
         return {}
     try:
         from stewart_cosim.cli import open_system

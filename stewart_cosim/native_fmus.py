@@ -320,7 +320,7 @@ def _rename(root, renames: Dict[str, tuple]) -> None:
         etree.SubElement(u, "BaseUnit", {**{k: str(v) for k, v in exps.items()}, "factor": repr(factor)})
 
 
-def build_native_fmu(name: str, out_dir: Path | str = "build/fmus", force: bool = False) -> Path:
+def build_native_fmu(name: str, out_dir: Path | str = "stewart-build/fmus", force: bool = False) -> Path:
     """Build one native FMU (``StewartPlatformNative`` or ``LADRCNative``) into ``out_dir``.
 
     Needs a C compiler (:class:`cosim.fmi.compile.CompilerNotFound` otherwise) and, for the
@@ -423,7 +423,7 @@ def _native_readme(name: str, c_files: List[str], defines: Optional[Dict[str, st
             "written for stewart-cosim. libc and libm only.\n")
 
 
-def build_native_all(out_dir: Path | str = "build", force: bool = False) -> Dict[str, Path]:
+def build_native_all(out_dir: Path | str = "stewart-build", force: bool = False) -> Dict[str, Path]:
     """Build every native FMU into ``out_dir/fmus``."""
     out = Path(out_dir) / "fmus"
     return {n: build_native_fmu(n, out, force=force) for n in NATIVE_SOURCES}

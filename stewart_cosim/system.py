@@ -2,7 +2,7 @@
 
 ``ssp/`` holds the system description and parameter sets (the source of truth a
 user edits); the FMUs are build products. :func:`default_ssp` builds the FMUs when
-their sources changed and packs ``build/StewartIsolation.ssp``: ``SystemStructure.ssd``
+their sources changed and packs ``stewart-build/StewartIsolation.ssp``: ``SystemStructure.ssd``
 at the root, FMUs and parameter sets under ``resources/``. :func:`runnable_ssp`
 turns whatever a user names (nothing, an ``.ssp``, an SSP folder, an ``.ssd``) into
 a package the master can run, packing folders whose FMUs are build products.
@@ -25,7 +25,7 @@ __all__ = ["SSP_SOURCE", "DEFAULT_BUILD", "PACKAGE_NAME", "RunnableSSP", "defaul
 #: the default system's SSP folder (the clone's ``ssp/``, or the installed package's copy; see :mod:`stewart_cosim.tree`)
 SSP_SOURCE = TREE_ROOT / "ssp"
 #: where built files go by default
-DEFAULT_BUILD = Path("build")
+DEFAULT_BUILD = Path("stewart-build")
 PACKAGE_NAME = "StewartIsolation.ssp"
 
 

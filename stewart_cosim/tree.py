@@ -12,7 +12,7 @@ These files are found under :data:`TREE_ROOT`:
   wheel was built (``setup.py``'s ``build_py``; :data:`FROM_CLONE` is ``False``).
 
 The tree is read-only input: built FMUs, packed SSPs and results go to folders of
-the caller's choice (``./build`` by default), never under :data:`TREE_ROOT`.
+the caller's choice (``./stewart-build`` by default), never under :data:`TREE_ROOT`.
 """
 from __future__ import annotations
 

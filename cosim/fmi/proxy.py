@@ -45,7 +45,7 @@ PROXY_SOURCES = Path(__file__).resolve().with_name("proxy_src")
 DEFAULT_TIMEOUT = 60.0
 #: the configuration file the shim reads beside itself
 CONF_NAME = "cosim_proxy.conf"
-_DEFAULT_CACHE = Path("build") / ".proxy"
+_DEFAULT_CACHE = Path("stewart-build") / ".proxy"
 
 
 class OutOfProcessError(CosimError, ValueError):
@@ -70,7 +70,7 @@ def build_proxy(cache_dir: Union[str, os.PathLike, None] = None) -> ProxyBinarie
     Parameters
     ----------
     cache_dir : path, optional
-        Where the binaries are kept (default ``build/.proxy`` of the working folder).
+        Where the binaries are kept (default ``stewart-build/.proxy`` of the working folder).
 
     Raises
     ------

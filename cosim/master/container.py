@@ -522,7 +522,7 @@ def export_fmu(ssp: Union[str, os.PathLike], out: Union[str, os.PathLike], *, ss
 
     Examples
     --------
-    >>> report = export_fmu("build/StewartIsolation_native.ssp", "build/loop.fmu")   # doctest: +SKIP
+    >>> report = export_fmu("stewart-build/StewartIsolation_native.ssp", "stewart-build/loop.fmu")   # doctest: +SKIP
     >>> report.outputs[:1]                                                            # doctest: +SKIP
     ['plant.payload.pose[1]']
     """

@@ -15,7 +15,7 @@ import ctypes
 import logging
 import sys
 import threading
-from ctypes import c_char, c_char_p, c_int, c_size_t, c_void_p
+from ctypes import c_char, c_size_t, c_void_p
 from pathlib import Path
 from typing import Optional, Sequence
 

@@ -222,7 +222,7 @@ class MemoryRecorder(_TableObserver):
     Examples
     --------
     >>> rec = MemoryRecorder(["plant.payload.pose[1]"], decimation=10)   # doctest: +SKIP
-    >>> sim = Simulation("build/stewart.ssp", recorders=[rec])           # doctest: +SKIP
+    >>> sim = Simulation("stewart-build/stewart.ssp", recorders=[rec])           # doctest: +SKIP
     >>> sim.step_until(1.0); rec.result()["time"][-1]                    # doctest: +SKIP
     1.0
     """

@@ -236,7 +236,7 @@ class Simulation(Wiring, Stepping):
         (default 60). A crash or ``exit()`` of such an FMU, or no answer in time,
         ends the run with :class:`~cosim.errors.FMICallError` (fmi2Fatal) naming the
         component and the time, instead of ending the master's process. Needs a C
-        compiler (the proxy is compiled on first use into ``build/.proxy``). Default:
+        compiler (the proxy is compiled on first use into ``stewart-build/.proxy``). Default:
         the SSD's ``sc:OutOfProcess`` annotation elements (:mod:`cosim.ssp`), else
         none; an empty list overrides the SSD.
     model_exchange : dict, optional
@@ -290,7 +290,7 @@ class Simulation(Wiring, Stepping):
 
     Examples
     --------
-    >>> with Simulation("build/stewart.ssp", parameter_set="passive") as sim:   # doctest: +SKIP
+    >>> with Simulation("stewart-build/stewart.ssp", parameter_set="passive") as sim:   # doctest: +SKIP
     ...     sim.step_until(1.0)
     ...     res = sim.result
     >>> res["time"][-1], res.dtype.names[:2]                                   # doctest: +SKIP
@@ -1064,7 +1064,7 @@ def simulate_ssp(ssp: Union[str, os.PathLike], stop_time: Optional[float] = None
     Examples
     --------
     >>> import cosim
-    >>> res = cosim.simulate_ssp("build/stewart.ssp", stop_time=1.0,
+    >>> res = cosim.simulate_ssp("stewart-build/stewart.ssp", stop_time=1.0,
     ...                          start_values={"excitation.amplitude": 1e-3})   # doctest: +SKIP
     >>> res["time"][-1]                                                          # doctest: +SKIP
     1.0

@@ -210,7 +210,7 @@ def read_ssd(path: Union[str, os.PathLike, SSPPackage], ssd_name: Optional[str] 
 
     Examples
     --------
-    >>> ssd = read_ssd("build/stewart.ssp")                    # doctest: +SKIP
+    >>> ssd = read_ssd("stewart-build/stewart.ssp")                    # doctest: +SKIP
     >>> [c.name for c in ssd.system.components]                # doctest: +SKIP
     ['plant', 'controller', 'excitation']
     """

@@ -174,11 +174,10 @@ def reproduce(out_dir, ssp=None, settings: Optional[Settings] = None) -> dict:
     out_dir : path
         Output folder (created).
     ssp : path, optional
-        The system (default: the default system, built and packed into ``build/``).
+        The system (default: the default system, built and packed into ``stewart-build/``).
     settings : Settings, optional
     """
     from stewart_cosim.system import default_ssp
-    from stewart_model import Platform
 
     s = settings or Settings()
     out = Path(out_dir)

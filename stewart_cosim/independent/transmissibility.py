@@ -54,8 +54,10 @@ _MERGE = 1e-3
 
 def available() -> bool:
     """Whether MuJoCo can be imported here."""
+    import importlib
+
     try:
-        import mujoco  # noqa: F401
+        importlib.import_module("mujoco")
     except ImportError:
         return False
     return True

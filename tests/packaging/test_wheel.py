@@ -84,7 +84,7 @@ def _work_tree_files() -> List[str]:
                              capture_output=True, check=True).stdout
         return sorted(f for f in out.decode().split("\0") if f and (REPO / f).is_file())
     except (OSError, subprocess.CalledProcessError):  # not a git checkout: everything but build products
-        skip = {".git", ".venv", "build", "dist", "results", "__pycache__", ".pytest_cache"}
+        skip = {".git", ".venv", "build", "stewart-build", "dist", "results", "__pycache__", ".pytest_cache"}
         return sorted(p.relative_to(REPO).as_posix() for p in REPO.rglob("*")
                       if p.is_file() and not skip & set(p.relative_to(REPO).parts) and p.suffix != ".pyc"
                       and not any(part.endswith(".egg-info") for part in p.parts))
@@ -242,12 +242,12 @@ def test_build_writes_into_the_working_folder(sides):
     out, _, _ = sides
     for side in out.values():
         _ok(side, "build")
-        assert sorted(p.name for p in (side.cwd / "build" / "fmus").glob("*.fmu")) == \
+        assert sorted(p.name for p in (side.cwd / "stewart-build" / "fmus").glob("*.fmu")) == \
             ["BaseExcitation.fmu", "BaseExcitationNative.fmu", "LADRC.fmu", "LADRCNative.fmu", "LADRCNative3.fmu",
              "LADRCVendor.fmu", "StewartPlatform.fmu", "StewartPlatformNative.fmu", "StewartPlatformNative3.fmu",
              "StewartPlatformNativeME.fmu"]
-        assert (side.cwd / "build" / "StewartIsolation.ssp").is_file()
-        with zipfile.ZipFile(side.cwd / "build" / "fmus" / "StewartPlatform.fmu") as z:
+        assert (side.cwd / "stewart-build" / "StewartIsolation.ssp").is_file()
+        with zipfile.ZipFile(side.cwd / "stewart-build" / "fmus" / "StewartPlatform.fmu") as z:
             names = z.namelist()
         assert "binaries/linux64/StewartPlatform.so" in names and "resources/stewart_plant_core.so" in names
         assert "kernel      " in _ok(side, "build").stdout  # the stepping kernel, compiled from the installed source

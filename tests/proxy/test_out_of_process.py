@@ -207,7 +207,9 @@ def test_cli_run_out_of_process_names_the_component_and_keeps_the_csv(crash_syst
     assert proc.returncode != 0
     assert "component 'vendor'" in proc.stderr and "t = 0.05 s" in proc.stderr, proc.stderr
     assert "died of signal 11" in proc.stderr
-    header, rows = read_csv(out)
+    partial = tmp_path / "cli.partial.csv"  # a failed run's rows; cli.csv stays the last complete run's
+    assert f"written to {partial}" in proc.stderr and not out.exists(), proc.stderr
+    header, rows = read_csv(partial)
     np.testing.assert_array_equal(rows, as_matrix(healthy[:K_CRASH + 1]))
 
 
@@ -251,5 +253,5 @@ def test_cli_run_durable_keeps_the_rows_when_the_master_itself_crashes(crash_sys
                            "--set", f"vendor.crash_time={CRASH_TIME!r}", "--csv", str(out)],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == -signal.SIGSEGV, proc.stderr  # in process: the crash takes the master with it
-    header, rows = read_csv(out)
+    header, rows = read_csv(tmp_path / "durable.partial.csv")  # renamed to durable.csv only when a run ends
     np.testing.assert_array_equal(rows, as_matrix(healthy[:K_CRASH + 1]))

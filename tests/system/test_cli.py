@@ -3,7 +3,7 @@
 Most tests call :func:`stewart_cosim.cli.main` in this process (the ``cli`` fixture: exit
 code, stdout, stderr); one runs the installed console script in a fresh folder,
 as a user would: ``stewart-cosim build`` then ``stewart-cosim run
-build/StewartIsolation.ssp --stop-time 1``.
+stewart-build/StewartIsolation.ssp --stop-time 1``.
 """
 from __future__ import annotations
 
@@ -50,7 +50,7 @@ class TestHelp:
         assert code == 0
         for command in ("build", "run", "validate", "params"):
             assert f"    {command} " in out
-        assert "typical workflow:" in out and "stewart-cosim run build/StewartIsolation.ssp --stop-time 1" in out
+        assert "typical workflow:" in out and "stewart-cosim run stewart-build/StewartIsolation.ssp --stop-time 1" in out
         for cls, exit_code, _, _ in EXIT_CODES:
             assert re.search(rf"^  {exit_code} +\S", out, re.M), cls
 
@@ -94,24 +94,24 @@ class TestHelp:
 # --------------------------------------------------------------------------- the user's two commands
 @pytest.mark.fmu
 def test_build_then_run_closed_loop_at_2khz(default_system, tmp_path):
-    """``stewart-cosim build`` then ``stewart-cosim run build/StewartIsolation.ssp --stop-time 1``.
+    """``stewart-cosim build`` then ``stewart-cosim run stewart-build/StewartIsolation.ssp --stop-time 1``.
 
     The session's FMUs are copied in first, so ``build`` finds them up to date
     (their fingerprints match the sources) and only packs and validates.
     """
-    shutil.copytree(default_system.build_dir / "fmus", tmp_path / "build" / "fmus")
+    shutil.copytree(default_system.build_dir / "fmus", tmp_path / "stewart-build" / "fmus")
     exe = shutil.which("stewart-cosim", path=os.path.dirname(sys.executable)) or "stewart-cosim"
     build = subprocess.run([exe, "build"], cwd=tmp_path, capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     assert build.stdout.count("up to date") == 3
-    assert "OK: build/StewartIsolation.ssp" in build.stdout
-    run = subprocess.run([exe, "run", "build/StewartIsolation.ssp", "--stop-time", "1"], cwd=tmp_path,
+    assert "OK: stewart-build/StewartIsolation.ssp" in build.stdout
+    run = subprocess.run([exe, "run", "stewart-build/StewartIsolation.ssp", "--stop-time", "1"], cwd=tmp_path,
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     assert "2000 steps to t = 1 s" in run.stdout
     assert ("h = 0.0005 s (2000 Hz; from the SSD (org.stewart-cosim)), gauss-seidel: plant -> controller -> "
             "excitation") in run.stdout
-    res = read_csv(tmp_path / "build" / "results" / "run.csv")
+    res = read_csv(tmp_path / "stewart-build" / "results" / "run.csv")
     assert len(res) == 2001
     assert np.array_equal(res["time"], np.arange(2001) / 2000)
     # a closed loop of all three: the excitation moves the base, the controller pushes

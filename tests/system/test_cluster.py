@@ -1,7 +1,7 @@
 """Running on a Dask cluster of real processes: ``dask scheduler`` and two ``dask worker`` started here.
 
 The workers run in a folder of their own, so a path that the client's command names
-(the default relative ``build/StewartIsolation.ssp``) does not exist for them: the
+(the default relative ``stewart-build/StewartIsolation.ssp``) does not exist for them: the
 package reaches them as bytes (:mod:`cosim.analysis.cluster`). Each run is compared with a
 run in one process, number for number. A worker killed while it runs a point costs
 nothing but time. A scheduler that is not there is one short message.
@@ -79,7 +79,7 @@ class DaskCluster:
         port = self.address.rsplit(":", 1)[1]
         self._spawn("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard",
                                         "--dashboard-address", "127.0.0.1:0"], self.root, self.scheduler_env)
-        cwd = self.root / "workers"  # not the client's folder: build/... does not exist here
+        cwd = self.root / "workers"  # not the client's folder: stewart-build/... does not exist here
         cwd.mkdir()
         for i in range(n):
             local = cwd / f"w{i}"
@@ -142,10 +142,10 @@ def own_cluster(tmp_path):
 
 @pytest.fixture
 def client_dir(tmp_path, default_system):
-    """The folder the command runs in, with the session's build as its ``build/`` (FMUs up to date)."""
+    """The folder the command runs in, with the session's build as its ``stewart-build/`` (FMUs up to date)."""
     d = tmp_path / "client"
     d.mkdir()
-    shutil.copytree(default_system.build_dir, d / "build")
+    shutil.copytree(default_system.build_dir, d / "stewart-build")
     return d
 
 
@@ -173,18 +173,18 @@ def _clean(stderr: str) -> None:
 
 
 def test_default_relative_path_runs_on_workers_elsewhere_and_equals_a_local_run(cluster, client_dir):
-    """``frf`` with no SSP (``build/StewartIsolation.ssp``, relative to the client's folder) on the scheduler."""
+    """``frf`` with no SSP (``stewart-build/StewartIsolation.ssp``, relative to the client's folder) on the scheduler."""
     w = "1,10,60.6,300,1000"
     remote = _frf(client_dir, "remote.json", "--w", w, "--scheduler", cluster.address)
     assert remote.returncode == 0, remote.stderr + cluster.log_tail()
     _clean(remote.stderr)
-    assert not (cluster.root / "workers" / "build").exists()
+    assert not (cluster.root / "workers" / "stewart-build").exists()
     local = _frf(client_dir, "local.json", "--w", w, "--serial")
     assert local.returncode == 0, local.stderr
     assert _points(client_dir / "remote.json") == _points(client_dir / "local.json")
     assert remote.stdout.replace("remote.json", "") == local.stdout.replace("local.json", "")
     # every worker that ran a point holds one archive, the client's bytes, under its hash
-    sha = hashlib.sha256((client_dir / "build" / "StewartIsolation.ssp").read_bytes()).hexdigest()
+    sha = hashlib.sha256((client_dir / "stewart-build" / "StewartIsolation.ssp").read_bytes()).hexdigest()
     cached = cluster.cached(0) + cluster.cached(1)
     assert cached and all(p.parent.name == sha and p.name == "StewartIsolation.ssp" for p in cached), cached
     assert all(hashlib.sha256(p.read_bytes()).hexdigest() == sha for p in cached)
@@ -196,7 +196,7 @@ def test_a_variant_folder_with_native_and_python_fmus_is_packed_and_shipped(clus
     the local run. (The address without ``tcp://``, as a user may type it.)"""
     from stewart_cosim.system import SSP_SOURCE, runnable_ssp
 
-    packed = runnable_ssp(SSP_SOURCE / "native_controller.ssd", client_dir / "build")  # builds LADRCNative
+    packed = runnable_ssp(SSP_SOURCE / "native_controller.ssd", client_dir / "stewart-build")  # builds LADRCNative
     variant = client_dir / "variant"
     with zipfile.ZipFile(packed.path) as z:
         z.extractall(variant)
@@ -275,7 +275,7 @@ def test_the_python_recorded_in_the_fmus_is_not_needed_on_a_worker(cluster, clie
     """The Python FMUs record the Python that built them (``resources/pyfmu.cfg``) for hosts without Python; a
     worker runs them in its own interpreter, so FMUs that name a Python absent from the worker give the same
     numbers. (What must match on a worker is its platform and stewart-cosim; see cosim/cluster.py.)"""
-    foreign = _with_foreign_python(client_dir / "build" / "StewartIsolation.ssp", client_dir / "foreign.ssp")
+    foreign = _with_foreign_python(client_dir / "stewart-build" / "StewartIsolation.ssp", client_dir / "foreign.ssp")
     remote = _frf(client_dir, "remote.json", "foreign.ssp", "--w", "60.6", "--scheduler", cluster.address)
     assert remote.returncode == 0, remote.stderr + cluster.log_tail()
     local = _frf(client_dir, "local.json", "--w", "60.6", "--serial")

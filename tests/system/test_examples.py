@@ -73,15 +73,15 @@ class TestFmpyMaster:
         assert float(rows[-1][0]) == 0.05
 
     def test_runs_in_the_documented_order_beside_the_native_fmus(self, default_system, tmp_path):
-        """README's order: `stewart-cosim build` (which writes the native variants into build/fmus too),
-        then the script without arguments. It took build/fmus/*.fmu and stopped with a traceback at the
+        """README's order: `stewart-cosim build` (which writes the native variants into stewart-build/fmus too),
+        then the script without arguments. It took stewart-build/fmus/*.fmu and stopped with a traceback at the
         first FMU it is not written for; it takes its three by name now."""
         import shutil
 
         from cosim.fmi.compile import CompilerNotFound
         from stewart_cosim.native_fmus import build_native_fmu
 
-        fmu_dir = tmp_path / "build" / "fmus"
+        fmu_dir = tmp_path / "stewart-build" / "fmus"
         fmu_dir.mkdir(parents=True)
         for path in default_system.fmu_paths:
             shutil.copy(path, fmu_dir)
@@ -93,7 +93,7 @@ class TestFmpyMaster:
                               capture_output=True, text=True, cwd=tmp_path)
         assert proc.returncode == 0, proc.stderr
         assert "100 steps" in proc.stdout
-        assert (tmp_path / "build" / "results" / "fmpy_master.csv").is_file()
+        assert (tmp_path / "stewart-build" / "results" / "fmpy_master.csv").is_file()
 
     def test_a_foreign_fmu_is_refused_in_one_line(self, default_system, tmp_path):
         proc = subprocess.run([sys.executable, str(REPO / "examples" / "fmpy_master.py"),

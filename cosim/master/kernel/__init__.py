@@ -22,7 +22,7 @@ import logging
 import math
 import os
 import threading
-from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
+from ctypes import POINTER, c_double, c_int, c_int64, c_size_t, c_void_p
 from pathlib import Path
 from typing import Optional
 

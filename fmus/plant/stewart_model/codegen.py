@@ -481,7 +481,7 @@ class PlantCore:
     The arrays' dtype is float64, C order; ``step`` advances ``X`` and writes ``y``
     in place::
 
-        core = PlantCore(stewart_cosim.build.compile_plant_core("build/native"))
+        core = PlantCore(stewart_cosim.build.compile_plant_core("stewart-build/native"))
         X = core.initial_state(np.zeros(6), np.zeros(6))
         y = np.empty(30)
         core.step(X, y, u, params_vector(platform), 5e-4, 1)
