@@ -24,6 +24,27 @@
 #define LADRC_FORCE_SCALE 1.0
 #endif
 
+/* The law's messages name an input as the Python twin does ("payload.pose[3] = nan ..."); a
+ * build whose variables have other names (LADRCVendor: y[3]) says its own name instead, the one
+ * a user finds in the model description. */
+static void own_input_names(char *msg, size_t n)
+{
+    static const char *const twin[2] = {"payload.pose", "reference"};
+    const int first[2] = {VR_PAYLOAD_POSE_1, VR_REFERENCE_1};
+    char pattern[32], out[1024];
+    for (int k = 0; k < 2; k++) {
+        for (int i = 0; i < 6; i++) {
+            const char *own = VARIABLES[first[k] + i].name;
+            snprintf(pattern, sizeof pattern, "%s[%d] = ", twin[k], i + 1);
+            char *at = strstr(msg, pattern);
+            if (!at || strncmp(own, pattern, strlen(own)) == 0) continue; /* absent, or the same name */
+            snprintf(out, sizeof out, "%.*s%s%s", (int)(at - msg), msg, own, at + strlen(pattern) - 3);
+            snprintf(msg, n, "%s", out);
+            return; /* the law names one input per message */
+        }
+    }
+}
+
 typedef struct {
     ladrc_core c;
     double tuning[5]; /* omega_o, omega_c, xi, b0, u_max as last handed to the law */
@@ -137,8 +158,10 @@ static ModelStatus build(Values *v, Model *m, char *msg, size_t n)
     }
     if (ladrc_initialize(&m->c, &v->r[VR_PAYLOAD_POSE_1], &v->r[VR_REFERENCE_1], &v->r[VR_LEG_FORCE_1],
                          &v->r[VR_LEG_FORCE_COMMAND_1], &v->r[VR_ESTIMATE_POSE_1], &v->r[VR_ESTIMATE_VELOCITY_1],
-                         &v->r[VR_ESTIMATE_DISTURBANCE_1], msg, n))
+                         &v->r[VR_ESTIMATE_DISTURBANCE_1], msg, n)) {
+        own_input_names(msg, n);
         return MODEL_ERROR;
+    }
     publish_scale(v);
     memcpy(m->tuning, t, sizeof t);
     return MODEL_OK;
@@ -174,5 +197,6 @@ ModelStatus model_step(Values *v, void *model, double t, double h, char *msg, si
         publish_scale(v);
         return MODEL_OK;
     }
+    own_input_names(msg, n);
     return s > LADRC_ERROR_STEP_SIZE ? MODEL_DISCARD : MODEL_ERROR;  /* a wrong step size: fmi2Error */
 }
