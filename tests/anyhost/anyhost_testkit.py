@@ -263,6 +263,68 @@ def fmpy_replay(fmu: HostFMU, parameters: Sequence[Parameter], input_names: Sequ
     return out
 
 
+# --------------------------------------------------------------------------- the C host's misuse mode
+#: the Python FMUs (the others the project builds are native)
+PYTHON_FMUS = ("StewartPlatform", "LADRC", "BaseExcitation")
+#: an input that takes a NaN, per FMU (the excitation has none; an FMU not named here: its first Real input)
+MISUSE_NAN_INPUT = {"StewartPlatform": "base.acceleration[2]", "LADRC": "reference[3]",
+                    "StewartPlatformNative": "leg.force[4]", "LADRCNative": "payload.pose[6]"}
+#: a Real parameter value that fmi2ExitInitializationMode must refuse, per model (the excitation's
+#: parameters are checked only for the signal that uses them; its default signal is none)
+BAD_PARAMETER = {"StewartPlatform": ("payload.mass", -1.0), "LADRC": ("omega_o", 0.0)}
+#: the cases of the C host's misuse mode that run on every FMU
+HOST_CASES = ("step-before-initialization", "initialization-twice", "fixed-parameter-in-step-mode",
+              "unknown-value-reference", "step-size-not-positive", "communication-point-off-the-fmus-time",
+              "calls-after-terminate", "reset-then-a-new-run", "fmu-state-round-trip", "wrong-guid",
+              "free-in-every-state", "instances-side-by-side")
+
+
+def misuse_args(folder: Path, md) -> List[str]:
+    """The C host's misuse options and FMU arguments for the FMU in ``folder``, from its model description.
+
+    ``--can-get-set-state`` and ``--can-serialize-state`` from the ``CoSimulation`` element's
+    attributes; ``--refuses-altered-states`` for the native FMUs only (their layer checksums the
+    serialized state; the Python layer hands the bytes to the slave, which may take them);
+    ``--nan-input`` the input of :data:`MISUSE_NAN_INPUT` or the first Real input; ``--bad-parameter``
+    from :data:`BAD_PARAMETER` by the model's base name; ``--outputs`` every Real output.
+    """
+    ident = md.coSimulation.modelIdentifier
+    reals = sorted((v for v in md.modelVariables if v.type == "Real"), key=lambda v: v.valueReference)
+    outputs = [v.valueReference for v in reals if v.causality == "output"]
+    fixed = next(v for v in reals if v.causality == "parameter" and v.variability == "fixed")
+    inputs = [v for v in reals if v.causality == "input"]
+    args = ["--outputs", ",".join(map(str, outputs)), "--fixed-parameter", f"{fixed.valueReference}:{fixed.name}"]
+    if inputs:
+        name = MISUSE_NAN_INPUT.get(ident, inputs[0].name)
+        args += ["--nan-input", f"{next(v.valueReference for v in inputs if v.name == name)}:{name}"]
+    base = _base_model(ident)
+    if base in BAD_PARAMETER:
+        name, value = BAD_PARAMETER[base]
+        args += ["--bad-parameter", f"{next(v.valueReference for v in reals if v.name == name)}={value!r}"]
+    if md.coSimulation.canGetAndSetFMUstate:
+        args.append("--can-get-set-state")
+    if md.coSimulation.canSerializeFMUstate:
+        args.append("--can-serialize-state")
+    if ident not in PYTHON_FMUS:
+        args.append("--refuses-altered-states")
+    return args + [str(folder), md.coSimulation.modelIdentifier, md.guid]
+
+
+def expected_host_cases(md) -> set:
+    """The cases of the misuse mode that must end "ok" on the FMU (the others are skipped, saying why)."""
+    cases = set(HOST_CASES)
+    if any(v.causality == "input" and v.type == "Real" for v in md.modelVariables):
+        cases |= {"nan-input", "nan-input-then-terminate"}
+    if _base_model(md.coSimulation.modelIdentifier) in BAD_PARAMETER:
+        cases.add("bad-parameter")
+    return cases
+
+
+def _base_model(ident: str) -> str:
+    """The Python model an FMU is a build of (``LADRCVendor`` -> ``LADRC``)."""
+    return ident.replace("Native", "").replace("Vendor", "")
+
+
 def first_differences(got: np.ndarray, expected: np.ndarray, names: Sequence[str],
                       labels: Tuple[str, str] = ("host", "fmpy"), limit: int = 8) -> str:
     """Where two arrays of the same shape differ, bitwise: how many, and the first ``limit``."""

@@ -1,6 +1,11 @@
-"""Our five FMUs (three Python, two native) under a host that misbehaves, called through their raw
-FMI functions (ctypes, as a C host calls them): every misuse gets an FMI status and a log message,
-never a crash or a hang, and the instance stays usable where FMI 2.0 allows it.
+"""Our co-simulation FMUs (three Python, four native) under a host that misbehaves: every misuse gets
+an FMI status and a log message, never a crash or a hang, and the instance stays usable where FMI
+2.0 allows it.
+
+Two hosts break the rules: this process, through the FMUs' raw FMI functions (ctypes, as a C host
+calls them; the six FMUs of the default and the native system), and the C host's ``misuse`` mode
+(``tests/hosts/fmi2_host.c``, in a child with an empty environment; the seven, ``LADRCVendor``
+too), told on its command line what the model description says (:func:`anyhost_testkit.misuse_args`).
 
 The table in ``fmus/README.md`` ("Misuse") lists what each call returns and says.
 """
@@ -14,21 +19,23 @@ from pathlib import Path
 
 import pytest
 
+from anyhost_testkit import MISUSE_NAN_INPUT as NAN_INPUT
+from anyhost_testkit import PYTHON_FMUS, expected_host_cases, misuse_args
+
 pytestmark = pytest.mark.fmu
 
 OK, DISCARD, ERROR = 0, 2, 3
 H = 5e-4
-PYTHON = ("StewartPlatform", "LADRC", "BaseExcitation")
+PYTHON = PYTHON_FMUS
 NATIVE = ("StewartPlatformNative", "LADRCNative", "BaseExcitationNative")
 ALL = PYTHON + NATIVE
-#: an input that takes a NaN, per FMU (the excitation has none)
-NAN_INPUT = {"StewartPlatform": "base.acceleration[2]", "LADRC": "reference[3]",
-             "StewartPlatformNative": "leg.force[4]", "LADRCNative": "payload.pose[6]"}
+#: every co-simulation FMU the project builds: what the C host's misuse mode runs on
+C_HOST = ALL + ("LADRCVendor",)
 
 
 @pytest.fixture(scope="module")
 def folders(tmp_path_factory):
-    """``{model identifier: (extracted folder, model description)}`` for the six FMUs."""
+    """``{model identifier: (extracted folder, model description)}`` for the seven FMUs."""
     from fmpy import read_model_description
 
     from stewart_cosim.build import build_fmu
@@ -37,7 +44,7 @@ def folders(tmp_path_factory):
     build = tmp_path_factory.mktemp("misuse_build")
     root = tmp_path_factory.mktemp("misuse_fmus")
     out = {}
-    for ident in ALL:
+    for ident in C_HOST:
         fmu = build_fmu(ident, build) if ident in PYTHON else build_native_fmu(ident, build)
         with zipfile.ZipFile(fmu) as z:
             z.extractall(root / ident)
@@ -251,3 +258,22 @@ def test_many_instances_at_once(instance, ident):
             assert s.step(k) == OK, s.text
     values = [s.get_real(s.outputs) for s in many]
     assert all(v == values[0] for v in values)
+
+
+# --------------------------------------------------------------------------- the C host's misuse mode
+@pytest.mark.parametrize("ident", C_HOST)
+def test_the_c_hosts_misuse_mode(folders, run_host, ident):
+    """``fmi2_host misuse`` in an empty environment: every case of the table that applies to the FMU
+    gets the status and the message the table gives, and the instance goes on; exit status 0."""
+    folder, md = folders[ident]
+    run = run_host("misuse", *misuse_args(folder, md), timeout=900)
+    lines = run.stdout.splitlines()
+    assert run.returncode == 0, run.describe()
+    assert not [line for line in lines if line.startswith("FAILED")], run.describe()
+    ok = {line[3:] for line in lines if line.startswith("ok ")}
+    assert ok == expected_host_cases(md), run.describe()
+    for fragment in ("fmi2DoStep is not allowed in the instantiated state", "unknown value reference 99999",
+                     "it must be a positive number", "does not match this"):
+        assert fragment in run.stderr, run.describe()
+    if ident not in PYTHON_FMUS:
+        assert "fmi2DeSerializeFMUstate: refused: the bytes were altered" in run.stderr, run.describe()

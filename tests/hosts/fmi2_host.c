@@ -67,6 +67,44 @@
  *           n_set, us_per_setReal, n_get, us_per_getReal (when measured),
  *           s_instantiate, s_initialize (instantiate; setup + both init calls).
  *
+ *   misuse [OPTIONS] FMU_DIR MODEL_ID GUID
+ *       Break the rules of FMI 2.0 co-simulation on fresh instances (fmus/README.md, "Misuse"):
+ *       each case expects the status the table gives and a message that names what it must
+ *       (a substring of the FMU's log since the call), and that the instance then takes the next
+ *       legal call. Prints "ok CASE", "FAILED CASE: why" or "skip CASE: why" per case, then
+ *       "misuse: N ok, M failed, K skipped". The cases:
+ *         step-before-initialization      fmi2DoStep instantiated and in initialization mode
+ *         initialization-twice            fmi2ExitInitializationMode, fmi2EnterInitializationMode
+ *                                         in step mode
+ *         fixed-parameter-in-step-mode    fmi2SetReal of --fixed-parameter refused by name and value
+ *                                         reference, the value unchanged
+ *         unknown-value-reference         fmi2GetReal/fmi2SetReal of 99999
+ *         step-size-not-positive          fmi2DoStep with 0, -STEP, NaN
+ *         communication-point-off-the-fmus-time   fmi2DoStep at 0.25 s and at 0 after one step
+ *         calls-after-terminate           fmi2DoStep, fmi2Terminate refused; fmi2GetReal allowed
+ *         nan-input                       a NaN in --nan-input: fmi2Discard naming it and the time,
+ *                                         the outputs unchanged; the input fixed, the step retaken
+ *                                         gives an undisturbed instance's outputs
+ *         nan-input-then-terminate        fmi2Terminate after fmi2Discard
+ *         bad-parameter                   --bad-parameter: fmi2ExitInitializationMode refuses it ("is
+ *                                         invalid"); in the error state fmi2DoStep refused,
+ *                                         fmi2GetReal allowed, fmi2Reset and a new run
+ *         reset-then-a-new-run            fmi2Reset after 5 steps: a new run as a fresh instance's
+ *         fmu-state-round-trip            (--can-get-set-state) get, set, and (--can-serialize-state)
+ *                                         serialize, deserialize: the same outputs again; with
+ *                                         --refuses-altered-states an altered and a truncated
+ *                                         serialized state refused, nothing changed
+ *         wrong-guid                      fmi2Instantiate with another GUID: NULL, the GUID named
+ *         free-in-every-state             fmi2FreeInstance instantiated, in initialization mode, in
+ *                                         step mode, terminated (and after fmi2Discard, in error)
+ *         instances-side-by-side          8 instances stepping in turn: identical outputs
+ *       Options: --outputs VRS (the Real outputs the cases compare), --fixed-parameter VR:NAME
+ *       (a fixed Real parameter), --nan-input VR:NAME (a Real input), --bad-parameter VR=VALUE
+ *       (a Real value that initialization must refuse), --can-get-set-state,
+ *       --can-serialize-state (the model description's canGetAndSetFMUstate and
+ *       canSerializeFMUstate), --refuses-altered-states (the FMU checks serialized bytes),
+ *       --step H (default 0.0005). A case whose option is missing is skipped.
+ *
  * Options of every mode (repeatable; in cycles mode prefix the value reference with
  * the FMU's index, "I:VR=VALUE"); all are applied after fmi2Instantiate, before
  * fmi2SetupExperiment, in the order given:
@@ -86,7 +124,7 @@
  *
  * Exit status: 0 success; 1 an FMI call returned a status other than fmi2OK, or
  * an FMU could not be loaded or instantiated; 2 usage or input/output error;
- * 3 (cycles) the cycles did not end with the same values.
+ * 3 (cycles) the cycles did not end with the same values; 4 (misuse) a case failed.
  */
 #define _XOPEN_SOURCE 700 /* POSIX.1-2008 with XSI: getline, strtok_r, clock_gettime, realpath */
 
@@ -110,6 +148,7 @@
 #define EXIT_FMI 1
 #define EXIT_USAGE 2
 #define EXIT_NOT_REPRODUCED 3
+#define EXIT_MISUSE 4
 
 static const char *program = "fmi2_host";
 
@@ -126,12 +165,16 @@ static void usage(FILE *out)
         "      checks every cycle ends with the same exchanged values; prints a summary line\n"
         "  %s time [OPTIONS] [--in VRS] [--out VRS] [--warmup W] FMU_DIR MODEL_ID GUID STEP N_STEPS\n"
         "      mean wall time of fmi2DoStep (and of fmi2SetReal/fmi2GetReal of VRS): key=value lines\n"
+        "  %s misuse [OPTIONS] [--outputs VRS] [--fixed-parameter VR:NAME] [--nan-input VR:NAME]\n"
+        "      [--bad-parameter VR=VALUE] [--can-get-set-state] [--can-serialize-state]\n"
+        "      [--refuses-altered-states] [--step H] FMU_DIR MODEL_ID GUID\n"
+        "      the rules of FMI 2.0 co-simulation broken case by case: \"ok CASE\" or \"FAILED CASE: why\"\n"
         "options (in cycles mode VR is I:VR, I the FMU's index):\n"
         "  --set VR=VALUE  --set-integer VR=N  --set-boolean VR=true|false|1|0  --set-string VR=TEXT\n"
         "  --no-logging    --name NAME (replay, time)\n"
         "VRS: value references, comma-separated, ranges A-B allowed (\"0-5,12\")\n"
-        "exit status: 0 ok, 1 FMI call failed, 2 usage/I/O error, 3 cycles not reproduced\n",
-        program, program, program);
+        "exit status: 0 ok, 1 FMI call failed, 2 usage/I/O error, 3 cycles not reproduced, 4 a misuse case failed\n",
+        program, program, program, program);
 }
 
 static void die_usage(const char *fmt, ...)
@@ -380,6 +423,28 @@ static const char *status_name(fmi2Status s)
     return "(invalid status)";
 }
 
+/* The messages since the last clear_log(), kept when capture_log is set (the misuse mode
+   looks into them); truncated at the buffer's end. */
+static int capture_log;
+static char log_text[16384];
+static size_t log_len;
+
+static void clear_log(void)
+{
+    log_len = 0;
+    log_text[0] = '\0';
+}
+
+static void keep_log(const char *text)
+{
+    int n;
+    if (!capture_log || log_len + 1 >= sizeof log_text)
+        return;
+    n = snprintf(log_text + log_len, sizeof log_text - log_len, "%s\n", text);
+    if (n > 0)
+        log_len = log_len + (size_t)n < sizeof log_text ? log_len + (size_t)n : sizeof log_text - 1;
+}
+
 /* The FMU's logger: "[instance] status category: message", the message being a
    printf format with its arguments (FMI 2.0, 2.1.5). */
 static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
@@ -407,6 +472,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     fprintf(stderr, "[%s] %s %s: %s\n", instance ? instance : "?", status_name(status),
             category ? category : "", text);
     fflush(stderr);
+    keep_log(text);
     free(big);
 }
 
@@ -440,6 +506,14 @@ typedef struct {
     fmi2SetIntegerTYPE *setInteger;
     fmi2SetBooleanTYPE *setBoolean;
     fmi2SetStringTYPE *setString;
+    /* looked up by the misuse mode only (fmu_load_misuse): NULL where the binary lacks them */
+    fmi2ResetTYPE *reset;
+    fmi2GetFMUstateTYPE *getFMUstate;
+    fmi2SetFMUstateTYPE *setFMUstate;
+    fmi2FreeFMUstateTYPE *freeFMUstate;
+    fmi2SerializedFMUstateSizeTYPE *serializedSize;
+    fmi2SerializeFMUstateTYPE *serialize;
+    fmi2DeSerializeFMUstateTYPE *deserialize;
     fmi2Component c;
     Phase phase;
     fmi2Status worst; /* the worst status any call of this instance returned */
@@ -662,12 +736,34 @@ typedef struct {
     VRList in, out;
     int have_in, have_out;
     long warmup;
+    /* misuse */
+    VRList outputs;            /* --outputs: compared where a case compares runs */
+    fmi2ValueReference fixed_vr, nan_vr;
+    const char *fixed_name, *nan_name; /* point into argv */
+    int have_fixed, have_nan;
+    ParamList bad;             /* --bad-parameter: one Real that fmi2ExitInitializationMode refuses */
+    int can_state, can_serialize, refuses_altered;
     /* positional arguments */
     char **pos;
     size_t n_pos;
 } Args;
 
-enum { M_REPLAY, M_CYCLES, M_TIME };
+enum { M_REPLAY, M_CYCLES, M_TIME, M_MISUSE };
+
+/* "VR:NAME" (the misuse mode's variables: the name is what the FMU's messages must say) */
+static void parse_named_vr(const char *option, const char *arg, fmi2ValueReference *vr, const char **name)
+{
+    const char *colon = strchr(arg, ':');
+    char *copy;
+    if (!colon || colon[1] == '\0')
+        die_usage("%s wants VR:NAME, not '%s'", option, arg);
+    copy = xstrdup(arg);
+    copy[colon - arg] = '\0';
+    if (!parse_vr(copy, vr))
+        die_usage("%s: bad value reference '%s' in '%s'", option, copy, arg);
+    free(copy);
+    *name = colon + 1;
+}
 
 static void parse_args(int argc, char **argv, int mode, Args *a)
 {
@@ -696,6 +792,18 @@ static void parse_args(int argc, char **argv, int mode, Args *a)
             a->logging_on = 0;
             continue;
         }
+        if (mode == M_MISUSE && !strcmp(o, "--can-get-set-state")) {
+            a->can_state = 1;
+            continue;
+        }
+        if (mode == M_MISUSE && !strcmp(o, "--can-serialize-state")) {
+            a->can_serialize = 1;
+            continue;
+        }
+        if (mode == M_MISUSE && !strcmp(o, "--refuses-altered-states")) {
+            a->refuses_altered = 1;
+            continue;
+        }
         if (i + 1 >= argc)
             die_usage("option %s needs a value", o);
         if (!strcmp(o, "--set"))
@@ -708,7 +816,7 @@ static void parse_args(int argc, char **argv, int mode, Args *a)
             parse_param(o, argv[++i], P_STRING, indexed, &a->params);
         else if (!strcmp(o, "--name") && mode != M_CYCLES)
             a->name = argv[++i];
-        else if (!strcmp(o, "--step") && mode == M_CYCLES) {
+        else if (!strcmp(o, "--step") && (mode == M_CYCLES || mode == M_MISUSE)) {
             a->step = parse_step(argv[++i]);
             a->have_step = 1;
         } else if (!strcmp(o, "--connect") && mode == M_CYCLES)
@@ -721,7 +829,18 @@ static void parse_args(int argc, char **argv, int mode, Args *a)
             a->have_out = 1;
         } else if (!strcmp(o, "--warmup") && mode == M_TIME)
             a->warmup = parse_count(argv[++i], "--warmup");
-        else
+        else if (!strcmp(o, "--outputs") && mode == M_MISUSE)
+            parse_vr_list(argv[++i], &a->outputs);
+        else if (!strcmp(o, "--fixed-parameter") && mode == M_MISUSE) {
+            parse_named_vr(o, argv[++i], &a->fixed_vr, &a->fixed_name);
+            a->have_fixed = 1;
+        } else if (!strcmp(o, "--nan-input") && mode == M_MISUSE) {
+            parse_named_vr(o, argv[++i], &a->nan_vr, &a->nan_name);
+            a->have_nan = 1;
+        } else if (!strcmp(o, "--bad-parameter") && mode == M_MISUSE) {
+            a->bad.n = 0;
+            parse_param(o, argv[++i], P_REAL, 0, &a->bad);
+        } else
             die_usage("unknown option %s for this mode", o);
     }
 }
@@ -729,6 +848,8 @@ static void parse_args(int argc, char **argv, int mode, Args *a)
 static void free_args(Args *a)
 {
     free(a->params.v);
+    free(a->bad.v);
+    free(a->outputs.v);
     free(a->in.v);
     free(a->out.v);
     free(a->connects);
@@ -1241,6 +1362,543 @@ static int mode_time(int argc, char **argv)
     return ok ? 0 : EXIT_FMI;
 }
 
+/* ------------------------------------------------------------------ misuse */
+typedef struct {
+    Fmu *f;         /* the loaded library; its c is the instance a helper works on */
+    const Args *a;
+    double h;
+    int failures, skipped, passed;
+    const char *name; /* the current case */
+    int bad;          /* the current case failed */
+    double *y, *y2;   /* the outputs of two runs (--outputs) */
+} Misuse;
+
+/* Optional functions (fmi2Reset and the FMU state ones): NULL if absent, no message. */
+static void *load_optional(Fmu *f, const char *name)
+{
+    void *sym;
+    dlerror();
+    sym = dlsym(f->lib, name);
+    return sym;
+}
+
+#define LOAD_OPTIONAL(f, field, name)                                                   \
+    do {                                                                                \
+        void *sym_ = load_optional((f), (name));                                        \
+        if (sym_ && sizeof (f)->field == sizeof sym_)                                   \
+            memcpy(&(f)->field, &sym_, sizeof sym_);                                    \
+    } while (0)
+
+static void fmu_load_misuse(Fmu *f)
+{
+    LOAD_OPTIONAL(f, reset, "fmi2Reset");
+    LOAD_OPTIONAL(f, getFMUstate, "fmi2GetFMUstate");
+    LOAD_OPTIONAL(f, setFMUstate, "fmi2SetFMUstate");
+    LOAD_OPTIONAL(f, freeFMUstate, "fmi2FreeFMUstate");
+    LOAD_OPTIONAL(f, serializedSize, "fmi2SerializedFMUstateSize");
+    LOAD_OPTIONAL(f, serialize, "fmi2SerializeFMUstate");
+    LOAD_OPTIONAL(f, deserialize, "fmi2DeSerializeFMUstate");
+}
+
+/* x in the fewest digits that read back as x: how the FMUs' layer prints times and steps
+   (fmus/common/fmi2_base.c), so that a message can be looked for */
+static const char *shortest(double x, char *buf, size_t n)
+{
+    int digits;
+    for (digits = 1; digits <= 17; digits++) {
+        snprintf(buf, n, "%.*g", digits, x);
+        if (strtod(buf, NULL) == x || x != x)
+            break;
+    }
+    return buf;
+}
+
+static void expect(Misuse *m, int ok, const char *fmt, ...)
+{
+    va_list ap;
+    if (ok || m->bad)
+        return;
+    printf("FAILED %s: ", m->name);
+    va_start(ap, fmt);
+    vprintf(fmt, ap);
+    va_end(ap);
+    printf("\n");
+    fflush(stdout);
+    m->bad = 1;
+}
+
+/* the call returned `want` and the log since the last check holds `fragment` (if not NULL) */
+static void expect_status(Misuse *m, const char *call, fmi2Status got, fmi2Status want, const char *fragment)
+{
+    expect(m, got == want, "%s returned fmi2%s, expected fmi2%s:\n%s", call, status_name(got), status_name(want),
+           log_text);
+    expect(m, !fragment || strstr(log_text, fragment) != NULL, "%s: the log does not say \"%s\":\n%s", call,
+           fragment, log_text);
+    clear_log();
+}
+
+static void expect_ok(Misuse *m, const char *call, fmi2Status got)
+{
+    expect_status(m, call, got, fmi2OK, NULL);
+}
+
+static void begin(Misuse *m, const char *name)
+{
+    m->name = name;
+    m->bad = 0;
+    clear_log();
+}
+
+static void end(Misuse *m)
+{
+    if (m->bad)
+        m->failures++;
+    else {
+        m->passed++;
+        printf("ok %s\n", m->name);
+    }
+    fflush(stdout);
+}
+
+static void skip(Misuse *m, const char *name, const char *why)
+{
+    m->skipped++;
+    printf("skip %s: %s\n", name, why);
+    fflush(stdout);
+}
+
+/* A new instance with the parameters set; NULL (and the case failed) if not. */
+static fmi2Component fresh(Misuse *m, const char *name)
+{
+    Fmu *f = m->f;
+    fmi2Component c = f->instantiate(name, fmi2CoSimulation, f->guid, f->resource_uri, &callbacks, fmi2False,
+                                     m->a->logging_on ? fmi2True : fmi2False);
+    expect(m, c != NULL, "fmi2Instantiate(%s) returned NULL:\n%s", name, log_text);
+    if (!c)
+        return NULL;
+    f->c = c;
+    f->instance_name = (char *)name; /* for check()'s messages; not freed here */
+    if (!fmu_set_params(f, &m->a->params, 0))
+        expect(m, 0, "setting the parameters failed:\n%s", log_text);
+    clear_log();
+    return c;
+}
+
+static void set_up(Misuse *m, fmi2Component c)
+{
+    expect_ok(m, "fmi2SetupExperiment", m->f->setupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0));
+    expect_ok(m, "fmi2EnterInitializationMode", m->f->enterInitializationMode(c));
+}
+
+static void init(Misuse *m, fmi2Component c)
+{
+    set_up(m, c);
+    expect_ok(m, "fmi2ExitInitializationMode", m->f->exitInitializationMode(c));
+}
+
+/* doStep k for k = k0 .. k1-1 (t_k = k h), each fmi2OK */
+static void steps(Misuse *m, fmi2Component c, long k0, long k1)
+{
+    long k;
+    for (k = k0; k < k1 && !m->bad; k++)
+        expect_ok(m, "fmi2DoStep", m->f->doStep(c, (double)k * m->h, m->h, fmi2True));
+}
+
+static void outputs(Misuse *m, fmi2Component c, double *y)
+{
+    if (m->a->outputs.n)
+        expect_ok(m, "fmi2GetReal (the outputs)", m->f->getReal(c, m->a->outputs.v, m->a->outputs.n, y));
+}
+
+/* the outputs of two runs are the same doubles */
+static void same_outputs(Misuse *m, const double *y, const double *y2, const char *what)
+{
+    size_t i;
+    for (i = 0; i < m->a->outputs.n; i++)
+        expect(m, !memcmp(&y[i], &y2[i], sizeof(double)), "%s: output vr %u is %.17g, not %.17g", what,
+               m->a->outputs.v[i], y2[i], y[i]);
+}
+
+#define N_SIDE_BY_SIDE 8
+
+static int mode_misuse(int argc, char **argv)
+{
+    Args a;
+    Fmu f;
+    Misuse m;
+    fmi2Component c, b;
+    char fragment[512], hb[32], nb[32];
+    const fmi2ValueReference unknown = 99999;
+    double v = 1.0, before;
+    int j;
+
+    parse_args(argc, argv, M_MISUSE, &a);
+    if (a.n_pos != 3)
+        die_usage("misuse needs FMU_DIR MODEL_ID GUID");
+    init_fmu(&f, a.pos[0], a.pos[1], a.pos[2], NULL);
+    if (!fmu_load(&f))
+        return EXIT_FMI;
+    fmu_load_misuse(&f);
+    free(f.instance_name);
+    f.instance_name = NULL; /* fresh() names the instance it makes */
+    capture_log = 1;
+    memset(&m, 0, sizeof m);
+    m.f = &f;
+    m.a = &a;
+    m.h = a.step;
+    m.y = xmalloc(a.outputs.n * sizeof(double));
+    m.y2 = xmalloc(a.outputs.n * sizeof(double));
+    shortest(m.h, hb, sizeof hb);
+
+    begin(&m, "step-before-initialization");
+    if ((c = fresh(&m, "early"))) {
+        expect_status(&m, "fmi2DoStep", f.doStep(c, 0.0, m.h, fmi2True), fmi2Error,
+                      "fmi2DoStep is not allowed in the instantiated state");
+        set_up(&m, c);
+        expect_status(&m, "fmi2DoStep", f.doStep(c, 0.0, m.h, fmi2True), fmi2Error,
+                      "fmi2DoStep is not allowed in the initialization mode state");
+        expect_ok(&m, "fmi2ExitInitializationMode", f.exitInitializationMode(c));
+        steps(&m, c, 0, 2); /* nothing was spoiled */
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    begin(&m, "initialization-twice");
+    if ((c = fresh(&m, "twice"))) {
+        init(&m, c);
+        expect_status(&m, "fmi2ExitInitializationMode", f.exitInitializationMode(c), fmi2Error,
+                      "fmi2ExitInitializationMode is not allowed in the step mode state");
+        expect_status(&m, "fmi2EnterInitializationMode", f.enterInitializationMode(c), fmi2Error,
+                      "fmi2EnterInitializationMode is not allowed in the step mode state");
+        steps(&m, c, 0, 2);
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    if (!a.have_fixed) {
+        skip(&m, "fixed-parameter-in-step-mode", "no --fixed-parameter VR:NAME given");
+    } else {
+        begin(&m, "fixed-parameter-in-step-mode");
+        if ((c = fresh(&m, "fixed"))) {
+            init(&m, c);
+            expect_ok(&m, "fmi2GetReal (the parameter)", f.getReal(c, &a.fixed_vr, 1, &before));
+            snprintf(fragment, sizeof fragment,
+                     "fmi2SetReal: %s (value reference %u) cannot be set in the step mode state (a fixed parameter",
+                     a.fixed_name, a.fixed_vr);
+            v = before + 1.0;
+            expect_status(&m, "fmi2SetReal (a fixed parameter)", f.setReal(c, &a.fixed_vr, 1, &v), fmi2Error,
+                          fragment);
+            expect_ok(&m, "fmi2GetReal (the parameter)", f.getReal(c, &a.fixed_vr, 1, &v));
+            expect(&m, !memcmp(&v, &before, sizeof v), "the refused fmi2SetReal changed %s from %.17g to %.17g",
+                   a.fixed_name, before, v);
+            steps(&m, c, 0, 2); /* refused, not spoiled */
+            f.freeInstance(c);
+        }
+        end(&m);
+    }
+
+    begin(&m, "unknown-value-reference");
+    if ((c = fresh(&m, "unknown"))) {
+        v = 1.0;
+        expect_status(&m, "fmi2SetReal (instantiated)", f.setReal(c, &unknown, 1, &v), fmi2Error,
+                      "fmi2SetReal: unknown value reference 99999");
+        init(&m, c);
+        expect_status(&m, "fmi2GetReal", f.getReal(c, &unknown, 1, &v), fmi2Error,
+                      "fmi2GetReal: unknown value reference 99999");
+        expect_status(&m, "fmi2SetReal", f.setReal(c, &unknown, 1, &v), fmi2Error,
+                      "fmi2SetReal: unknown value reference 99999");
+        steps(&m, c, 0, 2);
+        outputs(&m, c, m.y);
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    begin(&m, "step-size-not-positive");
+    if ((c = fresh(&m, "stepsize"))) {
+        const double bad[3] = {0.0, -m.h, NAN};
+        init(&m, c);
+        for (j = 0; j < 3; j++) {
+            snprintf(fragment, sizeof fragment,
+                     "fmi2DoStep at t = 0 s: communicationStepSize = %s; it must be a positive number",
+                     shortest(bad[j], nb, sizeof nb));
+            expect_status(&m, "fmi2DoStep", f.doStep(c, 0.0, bad[j], fmi2True), fmi2Error, fragment);
+        }
+        steps(&m, c, 0, 2);
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    begin(&m, "communication-point-off-the-fmus-time");
+    if ((c = fresh(&m, "offtime"))) {
+        const double off[2] = {0.25, 0.0};
+        init(&m, c);
+        steps(&m, c, 0, 1);
+        for (j = 0; j < 2; j++) {
+            snprintf(fragment, sizeof fragment, "fmi2DoStep: currentCommunicationPoint = %s s, but the FMU is at t = %s s",
+                     shortest(off[j], nb, sizeof nb), hb);
+            expect_status(&m, "fmi2DoStep", f.doStep(c, off[j], m.h, fmi2True), fmi2Error, fragment);
+        }
+        steps(&m, c, 1, 3);
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    begin(&m, "calls-after-terminate");
+    if ((c = fresh(&m, "terminated"))) {
+        init(&m, c);
+        steps(&m, c, 0, 2);
+        expect_ok(&m, "fmi2Terminate", f.terminate(c));
+        expect_status(&m, "fmi2DoStep", f.doStep(c, 2 * m.h, m.h, fmi2True), fmi2Error,
+                      "fmi2DoStep is not allowed in the terminated state");
+        expect_status(&m, "fmi2Terminate", f.terminate(c), fmi2Error,
+                      "fmi2Terminate is not allowed in the terminated state");
+        outputs(&m, c, m.y); /* fmi2GetReal is allowed after fmi2Terminate */
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    if (!a.have_nan) {
+        skip(&m, "nan-input", "no --nan-input VR:NAME given");
+    } else {
+        begin(&m, "nan-input");
+        if ((c = fresh(&m, "nan")) && (b = fresh(&m, "nan-reference"))) {
+            const double nan = NAN;
+            init(&m, c);
+            init(&m, b);
+            steps(&m, c, 0, 1);
+            steps(&m, b, 0, 2);
+            expect_ok(&m, "fmi2GetReal (the input)", f.getReal(c, &a.nan_vr, 1, &before));
+            outputs(&m, c, m.y);
+            expect_ok(&m, "fmi2SetReal (NaN)", f.setReal(c, &a.nan_vr, 1, &nan));
+            snprintf(fragment, sizeof fragment, "input %s = nan is not finite in the step from t = %s s",
+                     a.nan_name, hb);
+            expect_status(&m, "fmi2DoStep", f.doStep(c, m.h, m.h, fmi2True), fmi2Discard, fragment);
+            outputs(&m, c, m.y2);
+            same_outputs(&m, m.y, m.y2, "after the discarded step");
+            /* fix the input and step again: as if the NaN had never been set */
+            expect_ok(&m, "fmi2SetReal (the input as it was)", f.setReal(c, &a.nan_vr, 1, &before));
+            steps(&m, c, 1, 2);
+            outputs(&m, c, m.y);
+            outputs(&m, b, m.y2);
+            same_outputs(&m, m.y2, m.y, "the step retaken after the discard against an instance without it");
+            expect_ok(&m, "fmi2Terminate", f.terminate(c));
+            f.freeInstance(b);
+        }
+        if (c)
+            f.freeInstance(c);
+        end(&m);
+
+        begin(&m, "nan-input-then-terminate");
+        if ((c = fresh(&m, "nan-terminate"))) {
+            const double nan = NAN;
+            init(&m, c);
+            steps(&m, c, 0, 1);
+            expect_ok(&m, "fmi2SetReal (NaN)", f.setReal(c, &a.nan_vr, 1, &nan));
+            expect_status(&m, "fmi2DoStep", f.doStep(c, m.h, m.h, fmi2True), fmi2Discard, " = nan is not finite");
+            expect_ok(&m, "fmi2Terminate (after fmi2Discard)", f.terminate(c));
+            f.freeInstance(c);
+        }
+        end(&m);
+    }
+
+    if (!a.bad.n) {
+        skip(&m, "bad-parameter", "no --bad-parameter VR=VALUE given");
+    } else {
+        begin(&m, "bad-parameter");
+        if ((c = fresh(&m, "bad"))) {
+            const Param *p = &a.bad.v[0];
+            expect_ok(&m, "fmi2SetReal (the bad parameter)", f.setReal(c, &p->vr, 1, &p->r));
+            set_up(&m, c);
+            expect_status(&m, "fmi2ExitInitializationMode", f.exitInitializationMode(c), fmi2Error, " is invalid");
+            expect_status(&m, "fmi2DoStep", f.doStep(c, 0.0, m.h, fmi2True), fmi2Error,
+                          "fmi2DoStep is not allowed in the error state");
+            outputs(&m, c, m.y); /* fmi2Get* is allowed in the error state */
+            if (f.reset) {
+                expect_ok(&m, "fmi2Reset (after the error)", f.reset(c));
+                f.c = c;
+                expect(&m, fmu_set_params(&f, &a.params, 0), "setting the parameters after fmi2Reset failed");
+                clear_log();
+                init(&m, c);
+                steps(&m, c, 0, 2);
+            }
+            f.freeInstance(c);
+        }
+        end(&m);
+    }
+
+    if (!f.reset) {
+        skip(&m, "reset-then-a-new-run", "the binary has no fmi2Reset");
+    } else {
+        begin(&m, "reset-then-a-new-run");
+        if ((c = fresh(&m, "reset"))) {
+            init(&m, c);
+            steps(&m, c, 0, 5);
+            expect_ok(&m, "fmi2Reset", f.reset(c));
+            f.c = c;
+            expect(&m, fmu_set_params(&f, &a.params, 0), "setting the parameters after fmi2Reset failed");
+            clear_log();
+            init(&m, c);
+            steps(&m, c, 0, 5);
+            outputs(&m, c, m.y);
+            if ((b = fresh(&m, "reset-reference"))) {
+                init(&m, b);
+                steps(&m, b, 0, 5);
+                outputs(&m, b, m.y2);
+                same_outputs(&m, m.y2, m.y, "after fmi2Reset against a fresh instance");
+                f.freeInstance(b);
+            }
+            f.freeInstance(c);
+        }
+        end(&m);
+    }
+
+    if (!a.can_state) {
+        skip(&m, "fmu-state-round-trip", "no --can-get-set-state (canGetAndSetFMUstate)");
+    } else if (!f.getFMUstate || !f.setFMUstate || !f.freeFMUstate) {
+        begin(&m, "fmu-state-round-trip");
+        expect(&m, 0, "canGetAndSetFMUstate, but the binary lacks fmi2GetFMUstate, fmi2SetFMUstate or fmi2FreeFMUstate");
+        end(&m);
+    } else {
+        int serial = a.can_serialize && f.serializedSize && f.serialize && f.deserialize;
+        begin(&m, "fmu-state-round-trip");
+        expect(&m, serial || !a.can_serialize, "canSerializeFMUstate, but the binary lacks the functions");
+        if ((c = fresh(&m, "state"))) {
+            fmi2FMUstate st = NULL, copy = NULL, junk = NULL;
+            fmi2FMUstate both[2];
+            fmi2Byte *blob = NULL;
+            size_t size = 0;
+            init(&m, c);
+            steps(&m, c, 0, 3);
+            expect_ok(&m, "fmi2GetFMUstate", f.getFMUstate(c, &st));
+            steps(&m, c, 3, 6);
+            outputs(&m, c, m.y);
+            if (serial && !m.bad) {
+                expect_ok(&m, "fmi2SerializedFMUstateSize", f.serializedSize(c, st, &size));
+                blob = xmalloc(size);
+                expect_ok(&m, "fmi2SerializeFMUstate", f.serialize(c, st, blob, size));
+                expect_ok(&m, "fmi2DeSerializeFMUstate", f.deserialize(c, blob, size, &copy));
+            }
+            both[0] = st;
+            both[1] = copy;
+            for (j = 0; j < (serial ? 2 : 1) && !m.bad; j++) {
+                expect_ok(&m, "fmi2SetFMUstate", f.setFMUstate(c, both[j]));
+                steps(&m, c, 3, 6);
+                outputs(&m, c, m.y2);
+                same_outputs(&m, m.y, m.y2, j ? "after fmi2SetFMUstate of the deserialized state"
+                                              : "after fmi2SetFMUstate");
+            }
+            if (serial && a.refuses_altered && size > 1 && !m.bad) {
+                blob[size / 2] ^= 0x5a;
+                expect_status(&m, "fmi2DeSerializeFMUstate (altered)", f.deserialize(c, blob, size, &junk), fmi2Error,
+                              "fmi2DeSerializeFMUstate: refused: the bytes were altered");
+                blob[size / 2] ^= 0x5a;
+                expect_status(&m, "fmi2DeSerializeFMUstate (truncated)", f.deserialize(c, blob, size - 1, &junk),
+                              fmi2Error, "fmi2DeSerializeFMUstate: refused");
+                expect(&m, junk == NULL, "a refused fmi2DeSerializeFMUstate gave a state");
+                /* nothing changed: the instance goes on from where it was */
+                expect_ok(&m, "fmi2SetFMUstate", f.setFMUstate(c, copy));
+                steps(&m, c, 3, 6);
+                outputs(&m, c, m.y2);
+                same_outputs(&m, m.y, m.y2, "after the refused fmi2DeSerializeFMUstate");
+            }
+            if (st)
+                expect_ok(&m, "fmi2FreeFMUstate", f.freeFMUstate(c, &st));
+            if (copy)
+                expect_ok(&m, "fmi2FreeFMUstate", f.freeFMUstate(c, &copy));
+            expect(&m, st == NULL && copy == NULL, "fmi2FreeFMUstate did not set the state to NULL");
+            free(blob);
+            f.freeInstance(c);
+        }
+        end(&m);
+        if (serial && !a.refuses_altered)
+            skip(&m, "altered-serialized-state", "no --refuses-altered-states (the round trip above ran)");
+    }
+
+    begin(&m, "wrong-guid");
+    c = f.instantiate("guid", fmi2CoSimulation, "{00000000-0000-0000-0000-000000000000}", f.resource_uri,
+                      &callbacks, fmi2False, fmi2True);
+    expect(&m, c == NULL, "fmi2Instantiate with another GUID returned an instance");
+    expect_status(&m, "fmi2Instantiate", fmi2Error, fmi2Error,
+                  "fmi2Instantiate: fmuGUID {00000000-0000-0000-0000-000000000000} does not match this");
+    if (c)
+        f.freeInstance(c);
+    if ((c = fresh(&m, "guid-then-right"))) { /* the library is not spoiled */
+        init(&m, c);
+        steps(&m, c, 0, 2);
+        f.freeInstance(c);
+    }
+    end(&m);
+
+    begin(&m, "free-in-every-state");
+    {
+        /* instantiated, initialization mode, step mode before and after steps, terminated, and
+           (when the options allow) step failed and error: each instance freed there */
+        for (j = 0; j < 7 && !m.bad; j++) {
+            if ((j == 5 && !a.have_nan) || (j == 6 && !a.bad.n))
+                continue;
+            if (!(c = fresh(&m, "free")))
+                break;
+            if (j == 6) {
+                expect_ok(&m, "fmi2SetReal (the bad parameter)", f.setReal(c, &a.bad.v[0].vr, 1, &a.bad.v[0].r));
+                set_up(&m, c);
+                expect_status(&m, "fmi2ExitInitializationMode", f.exitInitializationMode(c), fmi2Error, NULL);
+            } else if (j >= 1) {
+                set_up(&m, c);
+                if (j >= 2)
+                    expect_ok(&m, "fmi2ExitInitializationMode", f.exitInitializationMode(c));
+                if (j >= 3)
+                    steps(&m, c, 0, 3);
+                if (j == 4)
+                    expect_ok(&m, "fmi2Terminate", f.terminate(c));
+                if (j == 5) {
+                    const double nan = NAN;
+                    expect_ok(&m, "fmi2SetReal (NaN)", f.setReal(c, &a.nan_vr, 1, &nan));
+                    expect_status(&m, "fmi2DoStep", f.doStep(c, 3 * m.h, m.h, fmi2True), fmi2Discard, NULL);
+                }
+            }
+            f.freeInstance(c);
+        }
+    }
+    end(&m);
+
+    begin(&m, "instances-side-by-side");
+    {
+        fmi2Component many[N_SIDE_BY_SIDE];
+        double *ys = xmalloc(N_SIDE_BY_SIDE * (a.outputs.n ? a.outputs.n : 1) * sizeof(double));
+        char names[N_SIDE_BY_SIDE][16];
+        long k;
+        for (j = 0; j < N_SIDE_BY_SIDE; j++) {
+            snprintf(names[j], sizeof names[j], "i%d", j);
+            if ((many[j] = fresh(&m, names[j])))
+                init(&m, many[j]);
+        }
+        for (k = 0; k < 20 && !m.bad; k++)
+            for (j = 0; j < N_SIDE_BY_SIDE; j++)
+                if (many[j])
+                    expect_ok(&m, "fmi2DoStep", f.doStep(many[j], (double)k * m.h, m.h, fmi2True));
+        for (j = 0; j < N_SIDE_BY_SIDE; j++)
+            if (many[j])
+                outputs(&m, many[j], ys + (size_t)j * a.outputs.n);
+        for (j = 1; j < N_SIDE_BY_SIDE; j++)
+            same_outputs(&m, ys, ys + (size_t)j * a.outputs.n, names[j]);
+        for (j = 0; j < N_SIDE_BY_SIDE; j++)
+            if (many[j])
+                f.freeInstance(many[j]);
+        free(ys);
+    }
+    end(&m);
+
+    printf("misuse: %d ok, %d failed, %d skipped\n", m.passed, m.failures, m.skipped);
+    if (fflush(stdout) != 0)
+        die_io("writing the results failed: %s", strerror(errno));
+    f.instance_name = NULL;
+    free_fmu_strings(&f);
+    free(m.y);
+    free(m.y2);
+    free_args(&a);
+    return m.failures ? EXIT_MISUSE : 0;
+}
+
 /* ------------------------------------------------------------------ main */
 int main(int argc, char **argv)
 {
@@ -1256,6 +1914,8 @@ int main(int argc, char **argv)
         return mode_cycles(argc - 2, argv + 2);
     if (!strcmp(mode, "time"))
         return mode_time(argc - 2, argv + 2);
+    if (!strcmp(mode, "misuse"))
+        return mode_misuse(argc - 2, argv + 2);
     if (!strcmp(mode, "--help") || !strcmp(mode, "-h") || !strcmp(mode, "help")) {
         usage(stdout);
         return 0;
