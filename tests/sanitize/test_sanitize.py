@@ -15,6 +15,10 @@ What runs, each host in a child with an empty environment but the sanitizers' op
 
 - ``fmi2_host`` replay (synthetic inputs on every Real input) and cycles, on the three native
   co-simulation FMUs and on the three Python FMUs;
+- ``fmi2_host`` misuse on every co-simulation FMU the project builds (the four native ones,
+  ``LADRCVendor`` too, and the three Python ones), told what their model descriptions say as
+  ``tests/anyhost/test_host_misuse.py`` tells it (:func:`anyhost_testkit.misuse_args`): every
+  refusal path of both FMI layers, states serialized and refused, instances freed in every state;
 - ``fmi2_me_host`` replay, cycles and misuse on StewartPlatformNativeME, and on the bouncing
   ball (``tests/master/me_fmu``: state, time and step events);
 - ``fmi3_host`` on the FMI 3.0 FMUs;
@@ -24,7 +28,7 @@ What runs, each host in a child with an empty environment but the sanitizers' op
   runtime preloaded (``LD_PRELOAD``; leak detection off: a Python process is not meant to free
   what it holds at exit, the same reason as below);
 - valgrind (``--leak-check=full --errors-for-leak-kinds=definite``, any error fails) on the
-  plain, unsanitized hosts and native FMUs, and on the proxy with its server
+  plain, unsanitized hosts and native FMUs (replay, cycles and misuse), and on the proxy with its server
   (``--trace-children=yes``); skipped where valgrind is absent.
 
 A test fails on any report in the child's stderr ("ERROR: AddressSanitizer",
@@ -64,6 +68,8 @@ REPO = Path(__file__).resolve().parents[2]
 HOSTS = REPO / "tests" / "hosts"
 SANITIZERS = "address,undefined"
 NATIVE_CS = ("StewartPlatformNative", "LADRCNative", "BaseExcitationNative")
+#: the native LADRC with a vendor's names and units: one more co-simulation FMU for the misuse mode
+VENDOR = "LADRCVendor"
 PYTHON = ("StewartPlatform", "LADRC", "BaseExcitation")
 ME = "StewartPlatformNativeME"
 FMI3 = ("StewartPlatformNative3", "LADRCNative3")
@@ -137,7 +143,8 @@ def _build(root: Path, sanitize: bool, python_fmus: bool) -> Built:
             built.hosts = _compile_hosts(root / "hosts", flags)
         except CompilerNotFound as e:
             pytest.skip(str(e))
-        fmus = {n: build_native_fmu(n, built.build_dir / "fmus") for n in NATIVE_CS + (ME,) + (FMI3 if sanitize else ())}
+        fmus = {n: build_native_fmu(n, built.build_dir / "fmus")
+                for n in NATIVE_CS + (VENDOR, ME) + (FMI3 if sanitize else ())}
         if python_fmus:
             fmus.update({n: build_fmu(n, built.build_dir / "fmus") for n in PYTHON})
         fmus["BouncingBall"] = build_ball(built.build_dir / "ball", ("me",))
@@ -243,6 +250,22 @@ def cycles_argv(built: Built, ident: str, cycles: int, steps: int, folder: Optio
     return [built.hosts["fmi2_host"], "cycles", cycles, steps, f"{folder or built.fmus[ident]}:{cs_model(md)}:{md.guid}"]
 
 
+def misuse_argv(built: Built, ident: str) -> List:
+    """``fmi2_host misuse`` on ``ident``, with the options the default run's test gives it."""
+    sys.path.insert(0, str(REPO / "tests" / "anyhost"))
+    from anyhost_testkit import misuse_args
+
+    return [built.hosts["fmi2_host"], "misuse", *misuse_args(built.fmus[ident], built.md(ident))]
+
+
+def assert_misuse_passed(proc, built: Built, ident: str, context: str) -> None:
+    """Every case that applies to ``ident`` said "ok", none "FAILED"."""
+    from anyhost_testkit import expected_host_cases
+
+    ok = {line[3:] for line in proc.stdout.splitlines() if line.startswith("ok ")}
+    assert "FAILED" not in proc.stdout and ok == expected_host_cases(built.md(ident)), context
+
+
 def me_args(built: Built, ident: str) -> List:
     md = built.md(ident)
     return [built.fmus[ident], md.modelExchange.modelIdentifier, md.guid, len(md.derivatives),
@@ -278,6 +301,14 @@ def test_native_co_simulation_fmus(sanitized, ident, mode, tmp_path):
 def test_python_fmus_through_the_pyfmu_layer(sanitized, ident, mode, tmp_path):
     argv = replay_argv(sanitized, ident, tmp_path, 500) if mode == "replay" else cycles_argv(sanitized, ident, 2, 500)
     assert_clean(*run_child(argv, sanitizer_env(sanitized, python=True)))
+
+
+@pytest.mark.parametrize("ident", NATIVE_CS + (VENDOR,) + PYTHON)
+def test_co_simulation_misuse(sanitized, ident):
+    """``fmi2_host misuse``: the refusals of the native layer and of the pyfmu layer, sanitized."""
+    proc, context = run_child(misuse_argv(sanitized, ident), sanitizer_env(sanitized, python=ident in PYTHON))
+    assert_clean(proc, context)
+    assert_misuse_passed(proc, sanitized, ident, context)
 
 
 @pytest.mark.parametrize("mode", ["replay", "cycles", "misuse"])
@@ -366,6 +397,13 @@ def assert_valgrind_clean(proc, context: str) -> None:
 def test_valgrind_native_co_simulation_fmus(plain, ident, mode, tmp_path):
     argv = replay_argv(plain, ident, tmp_path, 200) if mode == "replay" else cycles_argv(plain, ident, 2, 200)
     assert_valgrind_clean(*run_child(VALGRIND + argv, {}))
+
+
+@pytest.mark.parametrize("ident", NATIVE_CS + (VENDOR,))
+def test_valgrind_co_simulation_misuse(plain, ident):
+    proc, context = run_child(VALGRIND + misuse_argv(plain, ident), {})
+    assert_valgrind_clean(proc, context)
+    assert_misuse_passed(proc, plain, ident, context)
 
 
 @pytest.mark.parametrize("mode", ["replay", "cycles", "misuse"])
