@@ -86,6 +86,14 @@ def test_the_headline_numbers_as_the_readme_states_them(reproduced):
     assert len(smooth) == 2
     assert {f"{abs(d[loop]['during_pulse_extreme_m']) * 1e3:.2f}" for d in smooth for loop in ("open", "closed")} \
         == {"0.29"}
+    six = r["transmissibility_6x6"]["cases"]
+    p, c = six["passive"]["findings"], six["ladrc_500_500"]["findings"]
+    assert (f"{p['sigma_over_x_dB']:.1f}", f"{p['sigma_max_peak']['dB']:.1f}", f"{p['sigma_max_peak']['w_rad_s']:.1f}") \
+        == ("10.2", "34.8", "60.6")
+    assert f"{c['sigma_over_x_dB']:.1f}" == "3.4"
+    assert max(k["agreement"]["max_element_rel_error"] for k in six.values()) < 1e-5
+    if r["mujoco"]["ran"]:
+        assert r["mujoco"]["max_abs_dB"] < 4e-4 and r["mujoco"]["max_column_rel_error"] < 1e-3
 
 
 def test_the_report_states_the_passive_plateau_and_the_value_at_1000_rad_s_apart(reproduced):
