@@ -349,10 +349,14 @@ def mujoco_modes(platform):
 
 
 TRANSMISSIBILITY_CASES = [(axis, w) for axis in (0, 4) for w in mjt.FREQUENCIES]
+#: the points of the default run: both resonances, the roll-off and the high end of each axis (the
+#: others are marked slow: the same check, `python -m pytest -m slow tests/independent`)
+DEFAULT_POINTS = {(0, 1.0), (0, 60.6), (0, 116.0), (0, 1000.0), (4, 60.6), (4, 116.0), (4, 3000.0)}
 
 
-@pytest.mark.parametrize("axis, w", TRANSMISSIBILITY_CASES,
-                         ids=[f"{'x' if a == 0 else 'theta'}-{w:g}rad/s" for a, w in TRANSMISSIBILITY_CASES])
+@pytest.mark.parametrize("axis, w", [
+    pytest.param(a, w, id=f"{'x' if a == 0 else 'theta'}-{w:g}rad/s",
+                 marks=() if (a, w) in DEFAULT_POINTS else pytest.mark.slow) for a, w in TRANSMISSIBILITY_CASES])
 def test_moving_base_transmissibility(platform, mujoco_modes, axis, w):
     """MuJoCo's passive transmissibility column at one frequency equals our linearised plant's."""
     point = mjt.mujoco_transmissibility(platform, axis, w, _modes=mujoco_modes)

@@ -14,23 +14,29 @@ from stewart_cosim.system import SSP_SOURCE
 pytestmark = pytest.mark.fmu
 
 
-@pytest.mark.parametrize("command", [["frf", "--in", "excitation.base.pose[1]", "--out", "plant.payload.pose[1]"],
-                                     ["regress"], ["reproduce"]], ids=["frf", "regress", "reproduce"])
-def test_the_variant_of_an_archive_is_what_the_experiment_opens(default_system, tmp_path, command):
+@pytest.fixture(scope="module")
+def archive(default_system, tmp_path_factory):
+    """An .ssp with the default structure and one variant (vendor_controller.ssd) and their FMUs."""
     from cosim.fmi.compile import CompilerNotFound
     from stewart_cosim.native_fmus import build_native_fmu
 
+    tmp = tmp_path_factory.mktemp("variant_archive")
     try:
-        vendor = build_native_fmu("LADRCVendor", tmp_path / "fmus")
+        vendor = build_native_fmu("LADRCVendor", tmp / "fmus")
     except CompilerNotFound as e:
         pytest.skip(str(e))
-    folder = tmp_path / "system"
+    folder = tmp / "system"
     shutil.copytree(SSP_SOURCE / "resources", folder / "resources")
     for ssd in ("SystemStructure.ssd", "vendor_controller.ssd"):
         shutil.copyfile(SSP_SOURCE / ssd, folder / ssd)
     for fmu in [*default_system.fmus.values(), vendor]:
         shutil.copyfile(fmu, folder / "resources" / fmu.name)
-    archive = pack_ssp(tmp_path / "both.ssp", folder=folder)  # the default structure and one variant
+    return pack_ssp(tmp / "both.ssp", folder=folder)
+
+
+@pytest.mark.parametrize("command", [["frf", "--in", "excitation.base.pose[1]", "--out", "plant.payload.pose[1]"],
+                                     ["regress"], ["reproduce"]], ids=["frf", "regress", "reproduce"])
+def test_the_variant_of_an_archive_is_what_the_experiment_opens(archive, tmp_path, command):
     args = build_parser().parse_args([command[0], str(archive), "--variant", "vendor_controller",
                                       "--build-dir", str(tmp_path / "build"), *command[1:]])
     runnable, _ = _system(args)
