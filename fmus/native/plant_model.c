@@ -112,11 +112,14 @@ static ModelStatus check(const Values *v, double X[12], double *limit2, char *ms
     const double *pose = &v->r[VR_INITIAL_POSE_1];
     plant_core_initial_state(pose, &v->r[VR_INITIAL_VELOCITY_1], X);
     const double d2 = pose[0] * pose[0] + pose[1] * pose[1] + pose[2] * pose[2];
-    if (!pc_all_finite(X, 12) || !(d2 < *limit2)) {
+    if (!pc_all_finite(pose, 6) || !(d2 < *limit2)) {
         char valid[96];
         snprintf(valid, sizeof valid, "must be finite and within %.3g m of home", sqrt(*limit2));
         return pc_refuse(msg, n, "initial.pose", pose, 6, 0, valid);
     }
+    if (!pc_all_finite(&v->r[VR_INITIAL_VELOCITY_1], 6) || !pc_all_finite(X, 12))
+        return pc_refuse(msg, n, "initial.velocity", &v->r[VR_INITIAL_VELOCITY_1], 6, 0,
+                         "every entry must be finite (and the initial twist it gives)");
     return MODEL_OK;
 }
 

@@ -203,8 +203,11 @@ class StewartPlatform(ArraySlave):
         else:
             X = np.concatenate([pose, rate[:3], omega_matrix(pose[3:]) @ rate[3:]])
         L = dyn.platform.geometry.home_lengths()
-        if not np.all(np.isfinite(X)) or pose[:3] @ pose[:3] >= L.min() ** 2:
+        if not np.all(np.isfinite(pose)) or pose[:3] @ pose[:3] >= L.min() ** 2:
             raise ParameterError("initial.pose", pose.tolist(), f"must be finite and within {L.min():.3g} m of home")
+        if not np.all(np.isfinite(rate)) or not np.all(np.isfinite(X)):
+            raise ParameterError("initial.velocity", rate.tolist(), "every entry must be finite (and the initial "
+                                 "twist it gives)")
         return X
 
     def update_initial_outputs(self):

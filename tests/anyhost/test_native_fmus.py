@@ -223,7 +223,8 @@ def _native_verdict(host, name, value):
 
 
 def test_the_native_plant_refuses_what_the_python_plant_refuses_with_its_message(native_fmus, python_plant):
-    """Every scalar of the platform parameter table, each set alone to each of five trial values: the
+    """Every scalar of the platform parameter table, and elements of the initial pose and velocity,
+    each set alone to each of five trial values: the
     native plant accepts exactly what the Python plant accepts, and refuses the rest with the Python
     plant's message (values as repr writes them, the renamed leg inertias, the missing equilibrium
     with its residual and the parameters changed). Before platform_check.h, 284 of the 405 cases
@@ -232,7 +233,7 @@ def test_the_native_plant_refuses_what_the_python_plant_refuses_with_its_message
 
     host = native_fmus["plant"][1]
     refused, accepted, differ = [], [], []
-    for name in scalar_names():
+    for name in scalar_names() + ["initial.pose[1]", "initial.pose[5]", "initial.velocity[1]", "initial.velocity[6]"]:
         for value in _trial_values(float(host.variables[name].start or 0.0)):
             python, native = python_plant(name, value), _native_verdict(host, name, value)
             (accepted if python is None else refused).append((name, value))
@@ -243,7 +244,8 @@ def test_the_native_plant_refuses_what_the_python_plant_refuses_with_its_message
     # the trials reach every kind of refusal, and acceptance too
     texts = {python_plant(n, v) for n, v in refused}
     for kind in ("must be finite and > 0", "every entry must be finite", "must be symmetric",
-                 "no static equilibrium found", "leg.upper.inertia_axial", "must not exceed twice the longest"):
+                 "no static equilibrium found", "leg.upper.inertia_axial", "must not exceed twice the longest",
+                 "initial.pose = [", "initial.velocity = ["):
         assert any(kind in t for t in texts), kind
     assert len(accepted) > 50
 
