@@ -149,7 +149,7 @@ static ModelStatus pc_leg_inertia(char *msg, size_t n, const char *level, const 
 /* Geometry, Payload, Legs and Platform's checks of the 81 parameters p (PLATFORM_PARAMETERS order) */
 static ModelStatus platform_check(const double *p, char *msg, size_t n)
 {
-    char name[64], valid[256];
+    char name[64], valid[320];
     const double *b = p + PP_GEOMETRY_BASE_JOINT, *pj = p + PP_GEOMETRY_PAYLOAD_JOINT;
     const double *home = p + PP_GEOMETRY_HOME_POSITION;
     /* Geometry */
@@ -171,7 +171,8 @@ static ModelStatus platform_check(const double *p, char *msg, size_t n)
     for (int i = 0; i < 6; i++)
         if (lengths[i] < 1e-6) {
             snprintf(name, sizeof name, "geometry.payload_joint[%d]", i + 1);
-            snprintf(valid, sizeof valid, "leg %d has zero length at the home pose; joints must be distinct", i + 1);
+            snprintf(valid, sizeof valid, "leg %d has zero length at the home pose (geometry.base_joint[%d] and "
+                     "geometry.payload_joint[%d] meet); joints must be distinct", i + 1, i + 1, i + 1);
             return pc_refuse(msg, n, name, pj + 3 * i, 3, 0, valid);
         }
     double Hp[36], sv[6]; /* eq. 5 at home: column i = [n_i; p_i x n_i] */
@@ -185,7 +186,8 @@ static ModelStatus platform_check(const double *p, char *msg, size_t n)
     }
     pc_singular_values6(Hp, sv);
     if (sv[5] < 1e-9 * fmax(sv[0], 1e-300)) {
-        snprintf(valid, sizeof valid, "the joint layout makes H_p singular at the home pose (condition number "
+        snprintf(valid, sizeof valid, "the joint layout (geometry.base_joint, geometry.payload_joint, "
+                 "geometry.home_position) makes H_p singular at the home pose (condition number "
                  "%.3g); move the joints so that the six legs constrain all six axes", sv[0] / fmax(sv[5], 1e-300));
         return pc_refuse(msg, n, "geometry.payload_joint", pj, 6, 3, valid);
     }

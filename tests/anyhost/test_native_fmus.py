@@ -271,7 +271,8 @@ def test_the_native_plant_refuses_a_singular_joint_layout_as_the_python_plant(na
     with pytest.raises(Exception) as e:
         p.exit_initialization_mode()
     head = str(e.value).split("(condition number")[0]
-    assert "makes H_p singular at the home pose" in head and head in native, (str(e.value), native)
+    assert "geometry.home_position) makes H_p singular at the home pose" in head and head in native, \
+        (str(e.value), native)
 
 
 def test_the_model_exchange_plant_checks_its_parameters_as_the_co_simulation_one(tmp_path, python_plant):

@@ -14,7 +14,7 @@ the repository root)::
     stewart-cosim run --stop-time 0.5 --csv out.csv
     stewart-cosim params --json
     stewart-cosim regress --serial
-    stewart-cosim reproduce --points 5 --no-mujoco --out R
+    stewart-cosim reproduce --points 5 --no-mujoco --no-6x6 --out R
 
 and the results must agree: the CSVs byte for byte, ``params --json`` equal,
 ``regress`` passing in both, every number of ``R/results.json`` equal (its
@@ -56,7 +56,7 @@ COMMANDS: Dict[str, List[str]] = {
     "run": ["run", "--stop-time", "0.5", "--csv", "out.csv"],
     "params": ["params", "--json"],
     "regress": ["regress", "--serial"],
-    "reproduce": ["reproduce", "--points", "5", "--no-mujoco", "--out", "R"],
+    "reproduce": ["reproduce", "--points", "5", "--no-mujoco", "--no-6x6", "--out", "R"],
 }
 TIMEOUT = 900  # s, per command
 

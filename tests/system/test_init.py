@@ -18,6 +18,7 @@ def build_copy(default_system, tmp_path):
     return tmp_path / "build"
 
 
+@pytest.mark.slow  # builds every native FMU the variants name (about 25 s)
 def test_init_writes_a_folder_that_runs_and_validates(build_copy, tmp_path, capsys):
     folder = tmp_path / "mine"
     assert main(["init", str(folder), "--build-dir", str(build_copy)]) == 0

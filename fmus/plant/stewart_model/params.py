@@ -103,7 +103,8 @@ class Geometry:
                 raise ParameterError(
                     f"geometry.payload_joint[{i + 1}]",
                     self.payload_joints[i].tolist(),
-                    f"leg {i + 1} has zero length at the home pose; joints must be distinct",
+                    f"leg {i + 1} has zero length at the home pose (geometry.base_joint[{i + 1}] and "
+                    f"geometry.payload_joint[{i + 1}] meet); joints must be distinct",
                 )
         # H_p at home must be invertible (eq. 5): otherwise the platform is singular.
         n = legs / lengths[:, None]
@@ -113,7 +114,8 @@ class Geometry:
             raise ParameterError(
                 "geometry.payload_joint",
                 self.payload_joints.tolist(),
-                f"the joint layout makes H_p singular at the home pose (condition number {sv[0] / max(sv[-1], 1e-300):.3g}); "
+                f"the joint layout (geometry.base_joint, geometry.payload_joint, geometry.home_position) makes H_p "
+                f"singular at the home pose (condition number {sv[0] / max(sv[-1], 1e-300):.3g}); "
                 "move the joints so that the six legs constrain all six axes",
             )
 
