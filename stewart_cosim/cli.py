@@ -277,6 +277,19 @@ def open_system(args: argparse.Namespace):
     return runnable, start_values
 
 
+def select_components(table: dict, names: Sequence[str]) -> None:
+    """Keep only the components ``names`` (``--component``) of a ``params``/``io`` table, in place;
+    an unknown name is a :class:`UsageError` listing the components, with a did-you-mean."""
+    comps = table["components"]
+    unknown = [c for c in names if c not in comps]
+    if unknown:
+        hint = close_matches(unknown[0], list(comps))
+        raise UsageError(f"--component {unknown[0]!r}: the system's components are {', '.join(comps)}"
+                         + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+    if names:
+        table["components"] = {c: comps[c] for c in names}
+
+
 def _say(text: str = "") -> None:
     print(text, flush=True)
 
@@ -823,14 +836,7 @@ def _cmd_params(args) -> int:
     runnable, start_values = open_system(args)
     table = parameter_table(runnable.path, parameter_set=args.parameter_set or None, start_values=start_values,
                             ssd_name=runnable.ssd_name)
-    comps = table["components"]
-    unknown = [c for c in args.component if c not in comps]
-    if unknown:
-        hint = close_matches(unknown[0], list(comps))
-        raise UsageError(f"--component {unknown[0]!r}: the system's components are {', '.join(comps)}"
-                         + (f" (did you mean {hint[0]!r}?)" if hint else ""))
-    if args.component:
-        table["components"] = {c: comps[c] for c in args.component}
+    select_components(table, args.component)
     if args.json:
         print(json.dumps(table, indent=2))
         return EXIT_OK

@@ -154,21 +154,13 @@ def _print_rows(rows: Sequence[Tuple[str, Dict[str, Any]]]) -> None:
 
 
 def _cmd_io(args) -> int:
-    from stewart_cosim.cli import EXIT_OK, UsageError, _rel, _say, open_system
+    from stewart_cosim.cli import EXIT_OK, _rel, _say, open_system, select_components
 
     runnable, start_values = open_system(args)
     table = interface_table(runnable.path, parameter_set=args.parameter_set or None, start_values=start_values,
                             ssd_name=runnable.ssd_name)
-    comps = table["components"]
-    unknown = [c for c in args.component if c not in comps]
-    if unknown:
-        from cosim.errors import close_matches
-
-        hint = close_matches(unknown[0], list(comps))
-        raise UsageError(f"--component {unknown[0]!r}: the system's components are {', '.join(comps)}"
-                         + (f" (did you mean {hint[0]!r}?)" if hint else ""))
-    if args.component:
-        table["components"] = {c: comps[c] for c in args.component}
+    comps = table["components"]  # the whole system, for the summary line
+    select_components(table, args.component)
     if args.json:
         print(json.dumps(table, indent=2))
         return EXIT_OK
